@@ -38,9 +38,12 @@ by side in one process, at 640x480 and 1280x720:
   slider -> JPEG ready) on the H.264 clip as well, in the mesh and the skeleton view,
   once ``PoseEditor`` has built its proxy: a fresh frame, and a revisited one.
 * **export** at 640x480: ``export_video(view="mesh"/"skeleton", progress=False)`` in
-  frames per second, and its parts measured apart: sequential decoding alone, the
-  rendering alone (``compose`` on frames already in the cache, no encoding), and the
-  mp4v encoding alone (``write_video`` of frames held in memory).
+  frames per second (it overlaps decoding, drawing and encoding in three threads), and
+  its parts measured apart: sequential decoding alone (``frames()``), the rendering alone
+  (``compose`` on frames already in the cache, no encoding), and the mp4v encoding alone
+  (``write_video`` of frames held in memory; BGR frames with ``bgr=True`` for the
+  skeleton, as its export does).  The encoding alone bounds what a pipelined export can
+  reach; the ratio export / encoding alone is reported too.
 * **memory**: a fresh child process opens a 1400-frame 1280x720 clip (the real clip's
   frames cycled, mp4v) in a ``PoseEditor(path)`` (78 keys), renders 300 random frames
   and 30 slider changes, waits for the end of the editor's proxy build and reports its
@@ -81,6 +84,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -609,6 +613,10 @@ def report(res: dict) -> tuple[list[str], list[str]]:
     for name, t in res["export"].items():
         sec = float(np.median(t))
         lines.append(f"| {name} | {n / sec:.1f} | {sec / n * 1e3:.2f} |")
+    enc = next(t for name, t in res["export"].items() if name.startswith("… mp4v encode alone, skeleton"))
+    exp = res["export"]["`export_video(view='skeleton')`"]
+    lines += ["", (f"Skeleton export / its mp4v encoding alone: {np.median(enc) / np.median(exp):.2f}× "
+                   "the frame rate (1.00× = the encoder is the only limit).")]
 
     lines += ["", "**Memory** (fresh process; 1280x720 mp4v clip; peak = VmHWM):", "",
               "| session | frames | keys | after import MB | editor open MB | end MB "
@@ -913,17 +921,18 @@ def run(args, tmp: Path) -> dict:
                     abort(f"export {view}: {len(out)} frames of {out.size}, expected {n} of "
                           f"{full.editor.video.size}")
             render_all(view)
+        rendered["skeleton_bgr"] = [np.ascontiguousarray(f[..., ::-1]) for f in rendered["skeleton"]]
         export_c = {
             "`export_video(view='mesh')`": lambda: timed(lambda: export("mesh")),
             "`export_video(view='skeleton')`": lambda: timed(lambda: export("skeleton")),
-            "… decode alone (sequential `frame(i)`, cache off)": lambda: timed(
-                lambda: [decoder.frame(i) for i in range(n)]),
+            "… decode alone (`frames()`, sequential, read ahead)": lambda: timed(
+                lambda: deque(decoder.frames(), maxlen=0)),
             "… render alone, mesh (`compose` on cached frames)": lambda: timed(lambda: render_all("mesh")),
             "… render alone, skeleton (`compose` on cached frames)": lambda: timed(lambda: render_all("skeleton")),
             "… mp4v encode alone, mesh frames (`write_video`)": lambda: timed(
                 lambda: write_video(tmp / "encode-mesh.mp4", rendered["mesh"], FPS)),
-            "… mp4v encode alone, skeleton frames (`write_video`)": lambda: timed(
-                lambda: write_video(tmp / "encode-skeleton.mp4", rendered["skeleton"], FPS)),
+            "… mp4v encode alone, skeleton frames (`write_video(bgr=True)`)": lambda: timed(
+                lambda: write_video(tmp / "encode-skeleton.mp4", rendered["skeleton_bgr"], FPS, bgr=True)),
         }
         res["export_rounds"] = QUICK_EXPORT_ROUNDS if quick else EXPORT_ROUNDS
         res["export"] = interleave(export_c, res["export_rounds"], seed=6, progress="export")

@@ -60,6 +60,7 @@ from ._validation import check_array
 from .camera import Camera
 from .errors import HumocapError
 from .skeleton import Skeleton, forward_kinematics
+from .video import resize
 
 if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -74,8 +75,8 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError(f"humocap.render needs PyVista and OpenCV ({exc.name} is missing): "
                       "pip install 'humocap[render]'") from exc
 
-__all__ = ["HumanoidScene", "RenderWorker", "composite", "draw_skeleton", "encode_jpeg", "interactive_view",
-           "resize", "side_colors"]
+__all__ = ["SKELETON_COLOR", "HumanoidScene", "RenderWorker", "composite", "draw_skeleton", "encode_jpeg",
+           "interactive_view", "resize", "side_colors"]
 
 log = logging.getLogger(__name__)
 
@@ -458,6 +459,10 @@ def _unpremultiply(rgba: np.ndarray) -> None:
 
 
 # ----------------------------------------------------------------------------- 2D
+#: The stick figure's default colour, RGB.
+SKELETON_COLOR = (255, 200, 0)
+
+
 def _check_frame(frame_rgb: npt.ArrayLike, name: str = "frame_rgb") -> np.ndarray:
     frame = np.asarray(frame_rgb)
     if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
@@ -486,21 +491,19 @@ def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.
                            f"the frame, got {over.dtype} {over.shape}")
     opacity = _check_opacity(opacity)
     out = frame.copy()
-    alpha = over[..., 3]
-    rows = np.flatnonzero(alpha.any(axis=1))
-    if rows.size == 0 or opacity == 0:
+    alpha = cv2.extractChannel(over, 3)
+    x, y, w, h = cv2.boundingRect(alpha)          # of the non-zero alpha
+    if w == 0 or opacity == 0:
         return out
-    r0, r1 = rows[0], rows[-1] + 1
-    cols = np.flatnonzero(alpha[r0:r1].any(axis=0))
-    box = (slice(r0, r1), slice(cols[0], cols[-1] + 1))
-    a = alpha[box].astype(np.float32)[..., None] * np.float32(opacity / 255.0)
-    bg = out[box].astype(np.float32)
-    out[box] = (bg + (over[box][..., :3] - bg) * a + 0.5).astype(np.uint8)
+    box = (slice(y, y + h), slice(x, x + w))
+    a = cv2.multiply(alpha[box], opacity / 255.0, dtype=cv2.CV_32F)
+    rgb = cv2.cvtColor(over[box], cv2.COLOR_RGBA2RGB)
+    out[box] = cv2.blendLinear(rgb, out[box], a, 1.0 - a)   # rgb·a + frame·(1 − a), rounded
     return out
 
 
 def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: npt.ArrayLike, *,
-                  color: npt.ArrayLike = (255, 200, 0), thickness: int = 2,
+                  color: npt.ArrayLike = SKELETON_COLOR, thickness: int = 2,
                   joint_radius: int = 3) -> np.ndarray:
     """A stick figure over a frame: a new RGB image, bones as anti-aliased lines.
 
@@ -517,7 +520,8 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
     parents : array_like of int, shape (J,)
         ``Skeleton.parents``; a line joins every joint to its parent.
     color : array_like, shape (3,) or (J, 3)
-        ``uint8`` RGB, one for all or one per joint (the bone to its parent takes the
+        ``uint8`` RGB (in the frame's channel order: reverse it for a BGR frame), one for
+        all or one per joint (the bone to its parent takes the
         joint's colour; :func:`side_colors` tints left and right).
     thickness : int
         Line width, pixels.
@@ -548,18 +552,6 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
         for j in np.flatnonzero(ok):
             cv2.circle(out, p[j], int(joint_radius) << shift, c[j], -1, cv2.LINE_AA, shift)
     return out
-
-
-def resize(frame_rgb: npt.ArrayLike, size: tuple[int, int]) -> np.ndarray:
-    """The frame scaled to ``size = (width, height)``: area averaging down, bilinear up."""
-    frame = _check_frame(frame_rgb)
-    w, h = (int(v) for v in size)
-    if w < 1 or h < 1:
-        raise HumocapError(f"size: expected (width, height) of at least 1 pixel, got {size!r}")
-    if (w, h) == (frame.shape[1], frame.shape[0]):
-        return frame.copy()
-    shrink = w < frame.shape[1] and h < frame.shape[0]
-    return cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
 
 
 def encode_jpeg(frame_rgb: npt.ArrayLike, quality: int = 90) -> bytes:

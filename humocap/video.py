@@ -33,7 +33,8 @@ import atexit
 import threading
 import time
 import weakref
-from collections import OrderedDict
+from collections import OrderedDict, deque
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
@@ -41,13 +42,14 @@ from typing import NamedTuple
 import numpy as np
 
 from humocap.errors import FileFormatError, HumocapError
+from humocap.io.files import atomic_replace
 
 try:
     import cv2
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.video needs OpenCV: pip install 'humocap[video]'") from exc
 
-__all__ = ["IMAGE_SUFFIXES", "CacheInfo", "ProxyInfo", "VideoSource", "write_video"]
+__all__ = ["IMAGE_SUFFIXES", "CacheInfo", "ProxyInfo", "VideoSource", "resize", "write_video"]
 
 #: File suffixes read as frames of an image folder (case-insensitive).
 IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"})
@@ -57,6 +59,7 @@ _FINGERPRINT_CHUNK = 1 << 20  # bytes hashed at each end of a video file
 _OPENCV_SEEK_DELTA = 16
 _WRITER_CODECS = {".mp4": "mp4v", ".avi": "MJPG"}
 _PROGRESS_INTERVAL = 0.05  # s: on_progress is called at most 20 times a second
+_AHEAD = 8  # frames a background decoder or encoder may run ahead of its caller
 _PROXY_NICE = 10  # the proxy thread's nice increment (Linux), so interaction comes first
 # Decode JPEG straight to RGB where OpenCV can (4.11+), else BGR + one conversion.
 _IMREAD_RGB = getattr(cv2, "IMREAD_COLOR_RGB", None)
@@ -335,9 +338,9 @@ class VideoSource:
         rgb.setflags(write=False)
         return rgb
 
-    def _decode(self, i: int) -> np.ndarray:
+    def _decode(self, i: int, bgr: bool = False) -> np.ndarray:
         """Decode frame `i` (no cache); the single place where decoding happens."""
-        return self._reader.read(i)
+        return self._reader.read(i, bgr)
 
     def _index(self, i: int) -> int:
         i = operator.index(i)
@@ -499,8 +502,51 @@ class VideoSource:
         return self.frame(i)
 
     def __iter__(self) -> Iterator[np.ndarray]:
-        for i in range(self.n_frames):
-            yield self.frame(i)
+        return self.frames()
+
+    def frames(self, start: int = 0, stop: int | None = None, *,
+               size: tuple[int, int] | None = None, bgr: bool = False) -> Iterator[np.ndarray]:
+        """Exact frames ``start, ..., stop - 1`` in order, decoded ahead in a background thread.
+
+        For one pass over the video (export, analysis): decoding runs on sequentially
+        while the caller works on earlier frames, and the frame cache is left alone
+        (frames come from it when they are already there, but are not added).
+
+        Parameters
+        ----------
+        start, stop : int
+            0-based frame range, as ``range(start, stop)``; `stop` defaults to the end.
+        size : (width, height), optional
+            Scale the frames to this size (see :func:`resize`).
+        bgr : bool
+            Yield OpenCV's BGR channel order instead of RGB: for a pass that ends in
+            ``write_video(..., bgr=True)``, with no colour conversion either way.
+
+        Yields
+        ------
+        numpy.ndarray
+            Shape ``(height, width, 3)``, RGB (or BGR), ``uint8``.
+        """
+        stop = self.n_frames if stop is None else stop
+        if start != stop:
+            self._index(start)
+            self._index(stop - 1)
+        if size is not None:
+            resize(np.zeros((1, 1, 3), np.uint8), size)  # checked now, not in the thread
+
+        def exact(i: int) -> np.ndarray:
+            with self._cache_lock:
+                self._check_open()
+                image = self._cache.peek(i)
+            if image is None:
+                with self._lock:
+                    self._check_open()
+                    image = self._decode(i, bgr)
+            elif bgr:
+                image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+            return image if size is None or tuple(size) == self.size else resize(image, size)
+
+        return _pipelined(exact, range(start, stop))
 
     def __enter__(self) -> VideoSource:
         return self
@@ -728,13 +774,13 @@ class _VideoFile:
                                   "(not a video, an unsupported codec, or truncated)")
         return cap
 
-    def read(self, i: int) -> np.ndarray:
+    def read(self, i: int, bgr: bool = False) -> np.ndarray:
         self._grab(i)
-        ok, bgr = self._cap.retrieve()
+        ok, image = self._cap.retrieve()
         if not ok:
             self._next = -1
             raise FileFormatError(self.path, f"frame {i} could not be decoded")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return image if bgr else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
     def _key_frames(self) -> np.ndarray | None:
         """Sorted indices of the key frames, from the packets (not decoded); None if
@@ -837,16 +883,16 @@ class _ImageFolder:
         first = self._imread(self._files[0])
         self.size = (first.shape[1], first.shape[0])
 
-    def read(self, i: int) -> np.ndarray:
+    def read(self, i: int, bgr: bool = False) -> np.ndarray:
         file = self._files[i]
-        bgr = self._imread(file)
-        size = (bgr.shape[1], bgr.shape[0])
+        image = self._imread(file)
+        size = (image.shape[1], image.shape[0])
         if size != self.size:
             raise FileFormatError(file, f"image is {size[0]}x{size[1]}, but the folder's "
                                   f"first image {self._files[0].name} is "
                                   f"{self.size[0]}x{self.size[1]}; all frames must have "
                                   "one size")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return image if bgr else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
     @staticmethod
     def _imread(file: Path) -> np.ndarray:
@@ -876,17 +922,23 @@ def _natural_key(name: str) -> list[str | int]:
             for part in re.split(r"(\d+)", name)]
 
 
-def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float) -> None:
+def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float, *,
+                bgr: bool = False) -> None:
     """Write RGB frames to a video file.
 
     Parameters
     ----------
     path : str or os.PathLike
-        Output file: ``.mp4`` is written with the mp4v codec, ``.avi`` with MJPG.
+        Output file: ``.mp4`` is written with the mp4v codec, ``.avi`` with MJPG.  It is
+        replaced atomically when the last frame is written: on an error, or if the
+        process dies, an existing file is left as it was.
     frames : iterable of numpy.ndarray
         RGB ``uint8`` frames of shape ``(height, width, 3)``, all of one size.
     fps : float
         Frames per second, > 0.
+    bgr : bool
+        The frames are in OpenCV's BGR order (as ``VideoSource.frames(bgr=True)`` yields
+        them), not RGB.
 
     Raises
     ------
@@ -905,27 +957,83 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
         raise HumocapError(f"{path}: cannot write {path.suffix!r} videos; use "
                            f"{' or '.join(_WRITER_CODECS)}")
     _check_fps(fps)
+    if not path.parent.is_dir():
+        raise HumocapError(f"{path}: the folder {path.parent} does not exist")
+    with atomic_replace(path, suffix=path.suffix) as tmp:
+        _write_frames(tmp, frames, fps, codec, bgr, shown=path)
+
+
+def _write_frames(file: Path, frames: Iterable[np.ndarray], fps: float, codec: str,
+                  bgr: bool, shown: Path) -> None:
+    """Encode `frames` into `file`; errors name `shown`, the file the user asked for."""
     writer = None
-    try:
+    width = height = 0
+
+    def checked() -> Iterator[np.ndarray]:
+        nonlocal writer, width, height
         for n, rgb in enumerate(frames):
             rgb = np.asarray(rgb)
             if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-                raise HumocapError(f"{path}: frame {n}: expected an RGB uint8 array of "
+                raise HumocapError(f"{shown}: frame {n}: expected an RGB uint8 array of "
                                    f"shape (height, width, 3), got {rgb.dtype} "
                                    f"{rgb.shape}")
             if writer is None:
                 height, width = rgb.shape[:2]
-                writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*codec),
+                writer = cv2.VideoWriter(str(file), cv2.VideoWriter.fourcc(*codec),
                                          float(fps), (width, height))
                 if not writer.isOpened():
-                    raise HumocapError(f"{path}: OpenCV cannot open a {codec} video "
-                                       "writer here (does the folder exist?)")
+                    raise HumocapError(f"{shown}: OpenCV cannot open a {codec} video "
+                                       f"writer for {width}x{height} frames")
             elif rgb.shape[:2] != (height, width):
-                raise HumocapError(f"{path}: frame {n} is {rgb.shape[1]}x{rgb.shape[0]}, "
+                raise HumocapError(f"{shown}: frame {n} is {rgb.shape[1]}x{rgb.shape[0]}, "
                                    f"frame 0 was {width}x{height}")
-            writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+            # a copy either way: `frames` may reuse its arrays while this one is encoded
+            yield rgb.copy() if bgr else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
         if writer is None:
-            raise HumocapError(f"{path}: no frames to write")
+            raise HumocapError(f"{shown}: no frames to write")
+
+    try:
+        # Encoding (a background thread) overlaps with making the next frames (here).
+        deque(_pipelined(lambda bgr: writer.write(bgr), checked()), maxlen=0)
     finally:
         if writer is not None:
             writer.release()
+
+
+def resize(frame_rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The frame scaled to ``size = (width, height)``: area averaging down, bilinear up."""
+    frame = np.asarray(frame_rgb)
+    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+        raise HumocapError(f"frame_rgb: expected an RGB uint8 image (H, W, 3), got "
+                           f"{frame.dtype} {frame.shape}")
+    try:
+        w, h = (operator.index(v) for v in size)
+    except (TypeError, ValueError):
+        raise HumocapError(f"size: expected (width, height) in whole pixels, got {size!r}") from None
+    if w < 1 or h < 1:
+        raise HumocapError(f"size: expected (width, height) of at least 1 pixel, got {size!r}")
+    if (w, h) == (frame.shape[1], frame.shape[0]):
+        return frame.copy()
+    shrink = w < frame.shape[1] and h < frame.shape[0]
+    return cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+
+
+def _pipelined(fn: Callable, items: Iterable, ahead: int = _AHEAD) -> Iterator:
+    """``fn(item)`` for each item, in order, computed by one background thread.
+
+    The items are drawn here, in the caller's thread, at most `ahead` before the result
+    being handed out; one worker keeps `fn`'s calls in order (sequential decoding stays
+    sequential).  An exception in `fn` is raised here, at its item's turn; closing the
+    iterator early cancels the calls not yet started.
+    """
+    with ThreadPoolExecutor(1, thread_name_prefix="humocap-io") as pool:
+        pending: deque = deque()
+        try:
+            for item in items:
+                pending.append(pool.submit(fn, item))
+                if len(pending) >= ahead:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -475,16 +475,21 @@ class PoseEditor:
 
     def compose(self, scene, frame, pose, view, opacity, camera) -> np.ndarray:
         """On the render thread: the video frame with the model (``view``) drawn on it, RGB."""
-        from .render import composite, draw_skeleton
         rgb = self._frame_rgb(frame, camera.size)
         if view == "video":
             return rgb
         pos, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
+        return self._draw(scene, rgb, pos, tf, view, opacity, camera)
+
+    def _draw(self, scene, rgb, positions, transforms, view, opacity, camera) -> np.ndarray:
+        """The model posed by forward kinematics drawn over `rgb`: the stick figure (any
+        thread) or the composited render (`scene`'s thread)."""
+        from .render import composite, draw_skeleton
         if view == "skeleton":
-            return draw_skeleton(rgb, camera.project(pos), self.skeleton.parents)
+            return draw_skeleton(rgb, camera.project(positions), self.skeleton.parents)
         if scene.camera != camera:
             scene.set_camera(camera)
-        scene.set_pose(tf)
+        scene.set_pose(transforms)
         return composite(rgb, scene.render_rgba(), opacity)
 
     def _frame_rgb(self, frame: int, size: tuple[int, int]) -> np.ndarray:
@@ -495,7 +500,7 @@ class PoseEditor:
             return memo[1]
         rgb = self.video.preview(frame)
         if (rgb.shape[1], rgb.shape[0]) != tuple(size):
-            from .render import resize
+            from .video import resize
             rgb = resize(rgb, size)
         self._frame_memo = (key, rgb)
         return rgb
@@ -516,6 +521,7 @@ class PoseEditor:
         progress : bool
             Show a progress bar in the notebook.
         """
+        from .render import SKELETON_COLOR, draw_skeleton
         from .video import write_video
         if Path(path).resolve() == Path(self.video.path).resolve():
             raise HumocapError(f"{path}: that is the video being posed; export to another file")
@@ -525,16 +531,24 @@ class PoseEditor:
         camera = self.camera if full_size else self.display_camera
         alpha = float(self.opacity.value if opacity is None else opacity)
         bar = self._progress_bar(len(self.video), f"export {Path(path).name}") if progress else None
+        positions, transforms = forward_kinematics(self.skeleton, motion.root_positions, motion.rotations)
+
+        # Decoding (a thread ahead), drawing (here or on the render thread) and encoding
+        # (a thread behind) overlap; the stick figure is drawn in the codec's BGR order.
+        bgr = view == "skeleton"
 
         def frames():
-            for f in range(len(self.video)):
-                pose = motion.pose(f)
-                yield self._worker.run(lambda scene, f=f, pose=pose:
-                                       self.compose(scene, f, pose, view, alpha, camera))
-                if bar is not None:
+            for f, image in enumerate(self.video.frames(size=camera.size, bgr=bgr)):
+                if bgr:
+                    yield draw_skeleton(image, camera.project(positions[f]), self.skeleton.parents,
+                                        color=SKELETON_COLOR[::-1])
+                else:
+                    yield self._worker.run(lambda scene, f=f, rgb=image: self._draw(
+                        scene, rgb, positions[f], transforms[f], view, alpha, camera))
+                if bar is not None and (f % 10 == 9 or f == len(positions) - 1):
                     bar.value = f + 1
 
-        write_video(path, frames(), self.video.fps)
+        write_video(path, frames(), self.video.fps, bgr=bgr)
         if bar is not None:
             bar.bar_style = "success"
         return Path(path)

@@ -22,6 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from humocap import Skeleton, forward_kinematics
 from humocap.camera import Camera
@@ -257,6 +259,25 @@ def test_composite_blends_inside_the_alpha_box_and_leaves_the_frame_alone(rng):
         composite(frame, rgba[:, :40])
     with pytest.raises(HumocapError, match="frame_rgb"):
         composite(frame.astype(float), rgba)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), opacity=st.floats(0, 1), strided=st.booleans())
+def test_composite_is_the_straight_alpha_formula_rounded(seed, opacity, strided):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(1, 40, 2)
+    frame = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    rgba = rng.integers(0, 256, (h, w, 4), dtype=np.uint8)
+    rgba[..., 3] *= rng.random((h, w)) < 0.7                      # some pixels off the body
+    if strided:                                                  # views, not contiguous arrays
+        frame = np.ascontiguousarray(np.repeat(frame, 2, axis=1))[:, ::2]
+        rgba = np.ascontiguousarray(np.repeat(rgba, 2, axis=1))[:, ::2]
+    a = rgba[..., 3:].astype(np.float64) / 255 * opacity
+    expected = frame + (rgba[..., :3].astype(np.float64) - frame) * a
+    out = composite(frame, rgba, opacity)
+    assert out.shape == frame.shape and out.dtype == np.uint8
+    np.testing.assert_allclose(out, expected, atol=0.5 + 0.01)   # rounded (blendLinear: float32)
+    np.testing.assert_array_equal(out[rgba[..., 3] == 0], frame[rgba[..., 3] == 0])
 
 
 def reference_frame(sk: Skeleton) -> np.ndarray:

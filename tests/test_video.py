@@ -842,10 +842,77 @@ def test_write_video_refuses_unknown_suffix_and_unwritable_path(tmp_path):
     frames = [np.zeros((16, 16, 3), np.uint8)]
     with pytest.raises(HumocapError, match=r"out\.mkv.*\.mp4 or \.avi"):
         write_video(tmp_path / "out.mkv", frames, 25)
-    with pytest.raises(HumocapError, match=r"missing.*cannot open"):
+    with pytest.raises(HumocapError, match=r"missing.*does not exist"):
         write_video(tmp_path / "missing" / "out.mp4", frames, 25)
     with pytest.raises(HumocapError, match="fps"):
         write_video(tmp_path / "out.mp4", frames, -1)
+
+
+def test_write_video_keeps_every_frame_in_order_while_encoding_in_the_background(tmp_path):
+    frames = [synthetic_frame(i) for i in range(40)]
+    path = tmp_path / "out.mp4"
+    write_video(path, iter(frames), FPS)
+    with VideoSource(path, cache_mb=0) as back:
+        assert len(back) == 40
+        got = list(back)
+    # mp4v is lossy: each frame must be nearest to the frame written at its index
+    for i, rgb in enumerate(got):
+        errors = [np.abs(rgb.astype(int) - f).mean() for f in frames]
+        assert int(np.argmin(errors)) == i
+
+
+def test_write_video_copies_each_frame_before_the_caller_reuses_it(tmp_path):
+    buffer = np.zeros((48, 64, 3), np.uint8)
+
+    def reused():
+        for i in range(12):
+            buffer[:] = 20 * i                        # one array, overwritten every frame
+            yield buffer
+
+    write_video(tmp_path / "out.avi", reused(), FPS)
+    with VideoSource(tmp_path / "out.avi", cache_mb=0) as back:
+        means = [f.mean() for f in back]
+    np.testing.assert_allclose(means, 20 * np.arange(12), atol=2)
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    path = tmp_path / "out.mp4"
+    write_video(path, [synthetic_frame(i) for i in range(5)], FPS)
+    before = path.read_bytes()
+
+    def broken():
+        yield from (synthetic_frame(i) for i in range(8))
+        raise RuntimeError("the renderer died")
+
+    with pytest.raises(RuntimeError, match="renderer died"):
+        write_video(path, broken(), FPS)
+    with pytest.raises(HumocapError, match="frame 3 is"):
+        write_video(path, [synthetic_frame(0)] * 3 + [np.zeros((8, 8, 3), np.uint8)], FPS)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.mp4"]
+
+
+def test_frames_is_sequential_decoding_and_leaves_the_cache_alone(tmp_path):
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(30)])
+    with VideoSource(path, cache_mb=64) as video:
+        truth = [video.frame(i) for i in range(30)]
+    with VideoSource(path, cache_mb=64) as video:
+        video.frame(7)
+        got = list(video.frames(3, 20))
+        assert video.cache_info().frames == 1            # only frame 7, from frame() above
+        for i, rgb in zip(range(3, 20), got, strict=True):
+            np.testing.assert_array_equal(rgb, truth[i])
+        small = next(video.frames(5, size=(32, 24)))
+        assert small.shape == (24, 32, 3)
+        assert list(video.frames(4, 4)) == []
+        with pytest.raises(IndexError, match="frame 30"):
+            video.frames(0, 31)
+        with pytest.raises(HumocapError, match="size"):
+            video.frames(size=(0, 5))
+        stream = video.frames()
+        next(stream)
+        stream.close()                                   # stops the decoder thread
+        np.testing.assert_array_equal(next(iter(video)), truth[0])
 
 
 # --- packaging ------------------------------------------------------------------------

@@ -185,12 +185,26 @@ def test_reopening_against_another_video_is_detected(clip, tmp_path):
         again.close()
 
 
-def test_export_overlay_video(editor, tmp_path):
+def test_export_overlay_video_is_the_interpolated_motion_drawn_on_every_frame(editor, tmp_path):
     editor.sliders["l_knee.x"].value = 60
+    editor.frame_slider.value = 30
+    editor.sliders["l_elbow.x"].value = -90
+    editor.wait()
+    motion = editor.session.motion()
     for view in ("skeleton", "mesh"):
         out = editor.export_video(tmp_path / f"overlay_{view}.mp4", view=view, progress=False)
-        with VideoSource(out) as v:
+        with VideoSource(out, cache_mb=0) as v:
             assert (len(v), v.size) == (40, (320, 240))
+            for f in (0, 17, 30, 39):
+                want = editor._worker.run(lambda scene, f=f, view=view: editor.compose(
+                    scene, f, motion.pose(f), view, 1.0, editor.camera))
+                plain = editor.video.frame(f).astype(int)
+                drawn = np.abs(want.astype(int) - plain).max(axis=-1) > 60   # the model's pixels
+                assert drawn.sum() > 150
+                got = v.frame(f).astype(int)
+                # mp4v is lossy, but the model's colours (not channel-swapped) are where they should be
+                assert np.abs(got - want)[drawn].mean() < 25, (view, f)
+                assert np.abs(got - plain).max(axis=-1)[drawn].mean() > 45, (view, f)
 
 
 def test_browser_echoes_of_slider_values_are_not_edits(editor):
