@@ -37,8 +37,9 @@ by side in one process, at 640x480 and 1280x720:
   ``frame(i)`` / ``preview(i)`` of a cached frame.  End to end in the editor (frame
   slider -> JPEG ready) on the H.264 clip as well, in the mesh and the skeleton view,
   once ``PoseEditor`` has built its proxy: a fresh frame, and a revisited one.
-* **export** at 640x480: ``export_video(view="mesh"/"skeleton", progress=False)`` in
-  frames per second (it overlaps decoding, drawing and encoding in three threads), and
+* **export** at 640x480, on a clip of 1400 frames (the reference workload; the real
+  clip's frames cycled, mp4v, a key every 18 frames):
+  ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps decoding, drawing and encoding in three threads), and
   its parts measured apart: sequential decoding alone (``frames()``), the rendering alone
   (``compose`` on frames already in the cache, no encoding), and the mp4v encoding alone
   (``write_video`` of frames held in memory; BGR frames with ``bgr=True`` for the
@@ -112,6 +113,7 @@ SIZES = ((640, 480), (1280, 720))
 ROUNDS, QUICK_ROUNDS = 60, 5
 CLIP_FRAMES, QUICK_CLIP_FRAMES = 240, 60
 EXPORT_ROUNDS, QUICK_EXPORT_ROUNDS = 3, 1
+EXPORT_FRAMES, QUICK_EXPORT_FRAMES = 1400, 120   # the reference workload: ~1400 frames
 DRAGS, QUICK_DRAGS = 5, 1
 DRAG_HZ, DRAG_SECONDS = 60.0, 1.5
 SESSION_FRAMES, QUICK_SESSION_FRAMES = 1400, 300
@@ -884,11 +886,14 @@ def run(args, tmp: Path) -> dict:
 
         # ------------------------------------------------------------- export
         print("export ...", flush=True)
-        full = posings[label(SIZES[0])]
+        export_clip = make_clip(tmp / "export-640x480.mp4",
+                                QUICK_EXPORT_FRAMES if quick else EXPORT_FRAMES, SIZES[0])
+        full = Posing(export_clip, tmp / "export.humocap.json", np.random.default_rng(5))
+        closers.append(full.editor.close)
         full.editor.wait()
         keys_copy = tmp / "export-cached.humocap.json"
         shutil.copy(full.editor.keys_path, keys_copy)
-        cached_video = VideoSource(clips[label(SIZES[0])], cache_mb=4096)
+        cached_video = VideoSource(export_clip, cache_mb=8192)
         closers.append(cached_video.close)
         for i in range(len(cached_video)):
             cached_video.frame(i)

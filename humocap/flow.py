@@ -54,8 +54,6 @@ from __future__ import annotations
 
 import math
 import os
-import queue
-import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -106,7 +104,6 @@ _PERCENTILE = 99.0        # body speed = this percentile of the residual speed
 _AREA_FACTOR = 3.0        # body_area: pixels faster than this times the noise...
 _AREA_MIN = 10.0          # ...and than this many px/s
 _PROGRESS_INTERVAL = 0.05  # s: progress is reported at most 20 times a second
-_READ_AHEAD = 4           # frames decoded ahead by the reader thread
 
 ProgressCallback = Callable[[int, int], object]
 
@@ -400,43 +397,9 @@ class _CameraFit:
 
 
 def _gray_frames(video: VideoSource, frames: np.ndarray, size: tuple[int, int]):
-    """Yield the analysis frames (grayscale uint8 at `size`), decoded by a reader thread
-    a few frames ahead."""
-    q: queue.Queue = queue.Queue(maxsize=_READ_AHEAD)
-    stop = threading.Event()
-    scale_down = size != video.size
-
-    def put(item) -> bool:
-        while not stop.is_set():
-            try:
-                q.put(item, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def read() -> None:
-        try:
-            for i in frames:
-                rgb = video.frame(int(i))
-                if scale_down:
-                    rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-                if not put(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)):
-                    return
-        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
-            put(exc)
-
-    thread = threading.Thread(target=read, name="humocap-flow-reader", daemon=True)
-    thread.start()
-    try:
-        for _ in range(len(frames)):
-            item = q.get()
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        thread.join()
+    """Yield the analysis frames (grayscale uint8 at `size`), decoded a few frames ahead."""
+    for rgb in video.frames(frames, size=size):
+        yield cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
 
 class _Reporter:

@@ -504,18 +504,19 @@ class VideoSource:
     def __iter__(self) -> Iterator[np.ndarray]:
         return self.frames()
 
-    def frames(self, start: int = 0, stop: int | None = None, *,
+    def frames(self, indices: Iterable[int] | None = None, *,
                size: tuple[int, int] | None = None, bgr: bool = False) -> Iterator[np.ndarray]:
-        """Exact frames ``start, ..., stop - 1`` in order, decoded ahead in a background thread.
+        """Exact frames, in order, decoded ahead in a background thread.
 
-        For one pass over the video (export, analysis): decoding runs on sequentially
-        while the caller works on earlier frames, and the frame cache is left alone
-        (frames come from it when they are already there, but are not added).
+        For one pass over the video (export, analysis): decoding runs on while the
+        caller works on earlier frames, on a decoder of its own for increasing indices
+        (``frame``/``preview`` stay as fast meanwhile), and the frame cache is left alone.
 
         Parameters
         ----------
-        start, stop : int
-            0-based frame range, as ``range(start, stop)``; `stop` defaults to the end.
+        indices : iterable of int, optional
+            0-based frame indices, e.g. ``range(0, len(video), 5)``; default: every frame.
+            Increasing indices decode sequentially, the fast way.
         size : (width, height), optional
             Scale the frames to this size (see :func:`resize`).
         bgr : bool
@@ -526,27 +527,42 @@ class VideoSource:
         ------
         numpy.ndarray
             Shape ``(height, width, 3)``, RGB (or BGR), ``uint8``.
+
+        Raises
+        ------
+        IndexError
+            At once, if an index is out of range.
         """
-        stop = self.n_frames if stop is None else stop
-        if start != stop:
-            self._index(start)
-            self._index(stop - 1)
+        order = range(self.n_frames) if indices is None else [self._index(i) for i in indices]
         if size is not None:
             resize(np.zeros((1, 1, 3), np.uint8), size)  # checked now, not in the thread
 
-        def exact(i: int) -> np.ndarray:
-            with self._cache_lock:
-                self._check_open()
-                image = self._cache.peek(i)
-            if image is None:
-                with self._lock:
-                    self._check_open()
-                    image = self._decode(i, bgr)
-            elif bgr:
-                image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-            return image if size is None or tuple(size) == self.size else resize(image, size)
+        self._check_open()
+        scale = size is not None and tuple(size) != self.size
+        increasing = all(a < b for a, b in zip(order, order[1:])) if isinstance(order, list) else True
+        # Increasing indices of a video file: a capture of its own, decoding on one thread,
+        # so the shared one stays free for scrubbing and a core for the caller's work.
+        own = isinstance(self._reader, _VideoFile) and increasing
 
-        return _pipelined(exact, range(start, stop))
+        def stream() -> Iterator[np.ndarray]:
+            reader = _SequentialReader(self._reader) if own else None
+
+            def exact(i: int) -> np.ndarray:
+                if reader is not None:
+                    image = reader.read(i, bgr)
+                else:
+                    with self._lock:
+                        self._check_open()
+                        image = self._decode(i, bgr)
+                return resize(image, size) if scale else image
+
+            try:
+                yield from _pipelined(exact, order)
+            finally:
+                if reader is not None:
+                    reader.close()
+
+        return stream()
 
     def __enter__(self) -> VideoSource:
         return self
@@ -863,6 +879,39 @@ class _VideoFile:
     def close(self) -> None:
         self._cap.release()
         self.closed = True
+
+
+class _SequentialReader:
+    """Frames of a video file at increasing indices, from a capture of its own that
+    decodes on one thread: frame ``i`` is by definition the ``i``-th frame decoded."""
+
+    def __init__(self, video: _VideoFile):
+        self.path, self.n_frames = video.path, video.n_frames
+        threads = getattr(cv2, "CAP_PROP_N_THREADS", None)
+        params = [threads, 1] if threads is not None else []
+        self._cap = cv2.VideoCapture(str(video.path), video.backend, params)
+        if not self._cap.isOpened():
+            raise FileFormatError(video.path, "OpenCV cannot open this file again (was it "
+                                  "moved or deleted?)")
+        self._next = 0
+
+    def read(self, i: int, bgr: bool) -> np.ndarray:
+        if i < self._next:  # pragma: no cover - VideoSource.frames sends increasing indices
+            raise HumocapError(f"{self.path}: frame {i} is behind this sequential reader")
+        while self._next < i:
+            if not self._cap.grab():
+                raise FileFormatError(self.path, f"frame {self._next} could not be decoded "
+                                      "(was the file changed while open?)")
+            self._next += 1
+        ok, image = self._cap.read()
+        if not ok:
+            raise FileFormatError(self.path, f"frame {i} could not be decoded (was the file "
+                                  "changed while open?)")
+        self._next = i + 1
+        return image if bgr else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+    def close(self) -> None:
+        self._cap.release()
 
 
 class _ImageFolder:

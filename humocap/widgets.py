@@ -28,6 +28,7 @@ Without this, merely looking at an interpolated frame would record a key there.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from pathlib import Path
 from typing import Callable
@@ -100,7 +101,13 @@ class PoseEditor:
         for the whole body's position (metres).
     buttons : dict[str, ipywidgets.Button]
         ``set_key``, ``delete_key``, ``copy_previous``, ``reset_joint``, ``undo``,
-        ``redo``, ``previous_key``, ``next_key``.
+        ``redo``, ``previous_key``, ``next_key``, ``find_keys``.
+    jump : ipywidgets.Select
+        Frames worth a look; picking one goes there: the key-frame warnings (a turn over
+        180° between keys lists the frame for the extra key) and, after "Suggest key
+        frames" (:meth:`find_video_keys`), the video's candidate key frames.
+    video_keys : list of humocap.flow.KeyCandidate or None
+        The candidates found in the video, once :meth:`find_video_keys` has run.
     image : ipywidgets.Image
         The composited view (JPEG).
     """
@@ -129,6 +136,11 @@ class PoseEditor:
         self._status_version = -1
         self._frame_memo = None
         self._render_error: BaseException | None = None
+        self.video_keys = None
+        self._finder = None
+        self._jump_frames: list[int] = []
+        self._refilling = False
+        self._jump_lock = threading.Lock()
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
         from .render import HumanoidScene, RenderWorker
@@ -222,6 +234,15 @@ class PoseEditor:
         self.focal = W.FloatSlider(cam.focal, min=cam.focal * 0.25, max=cam.focal * 4, step=cam.focal / 200,
                                    description="focal (px)", readout_format=".0f")
         self.auto_key = W.Checkbox(self.session.auto_key, description="auto key", indent=False)
+        self.jump = W.Select(options=[], value=None, rows=5, description="go to",
+                             layout=W.Layout(width="100%", display="none"))
+        self.find_progress = W.IntProgress(value=0, min=0, max=1, description="reading video",
+                                           style={"description_width": "initial"},
+                                           layout=W.Layout(display="none"))
+        find_keys = button("find_keys", "Suggest key frames", "search",
+                           "find where the motion starts or stops and where the camera moves "
+                           "(optical flow over the whole video, in the background)",
+                           self.find_video_keys)
 
         groups = _groups(sk)
         self.sliders: dict[str, W.FloatSlider] = {}
@@ -271,10 +292,12 @@ class PoseEditor:
         self.focal.observe(lambda ch: self._on_focal(ch["new"]), "value")
         self.auto_key.observe(lambda ch: setattr(self.session, "auto_key", bool(ch["new"])), "value")
         self.joint_picker.observe(lambda ch: self._on_joint_picked(ch["new"]), "value")
+        self.jump.observe(lambda ch: self._on_jump(ch["new"]), "value")
 
         options = W.HBox([self.method_picker, self.view_picker])
         look = W.HBox([self.opacity, self.focal, self.auto_key])
-        self.widget = W.VBox([self.image, nav, keys_row, self.status, options, look,
+        self.widget = W.VBox([self.image, nav, keys_row, self.status, self.jump,
+                              W.HBox([find_keys, self.find_progress]), options, look,
                               self.joint_picker, self.groups])
 
     def _ipython_display_(self) -> None:
@@ -303,6 +326,74 @@ class PoseEditor:
         if f is None:
             raise HumocapError("no key after this frame")
         self.frame_slider.value = f
+
+    def _on_jump(self, index: int | None) -> None:
+        if not self._refilling and index is not None and 0 <= index < len(self._jump_frames):
+            self.go_to(self._jump_frames[index])
+
+    def find_video_keys(self, wait: bool = False, **thresholds) -> None:
+        """Find candidate key frames in the video (:func:`humocap.flow.find_video_keys`)
+        in a background thread, and list them under "go to" (:attr:`video_keys`).
+
+        Where the person starts or stops moving and where the camera starts or stops
+        moving, the method's key-frame rules.  `thresholds` go to
+        :func:`humocap.flow.suggest_video_keys`; ``wait=True`` returns when done.
+        """
+        if self._finder is not None and self._finder.is_alive():
+            raise HumocapError("already looking for key frames in the video")
+        from .flow import find_video_keys
+        bar = self.find_progress
+        bar.value, bar.bar_style, bar.layout.display = 0, "", None
+        self.buttons["find_keys"].disabled = True
+
+        def progress(done: int, total: int) -> None:
+            bar.max, bar.value = max(total, 1), done
+
+        def run() -> None:
+            try:
+                self.video_keys, _ = find_video_keys(self.video, progress=progress, **thresholds)
+            except BaseException as exc:  # shown in the status line
+                self.notice = f"finding key frames failed: {exc}"
+            else:
+                self.notice = f"{len(self.video_keys)} suggested key frames: see “go to”"
+                bar.layout.display = "none"
+            finally:
+                self.buttons["find_keys"].disabled = False
+                self._update_status()
+
+        self._finder = threading.Thread(target=run, name="humocap-find-keys", daemon=True)
+        self._finder.start()
+        if wait:
+            self._finder.join()
+
+    def _update_jump(self, warnings: list) -> None:
+        """The "go to" list: the keys' warnings, then the video's candidate key frames."""
+        fps = self.video.fps
+        entries = []
+        for w in warnings:
+            frame = w.suggested_frame if w.suggested_frame is not None else w.frame
+            if 0 <= frame < len(self.video):
+                entries.append((frame, f"⚠ {frame:>5} · {w.kind.replace('_', ' ')}"
+                                       + (f" · {w.joint}" if w.joint else "")))
+        keys = set(self.keys.frames)
+        for c in self.video_keys or []:
+            done = " · keyed" if c.frame in keys else ""
+            entries.append((c.frame, f"◆ {c.frame:>5} · {c.frame / fps:6.2f} s · "
+                                     f"{c.kind.replace('_', ' ')}{done}"))
+        labels = [(label, n) for n, (_, label) in enumerate(entries)]
+        with self._jump_lock:                          # status updates come from several threads
+            self._refill_jump(entries, labels)
+
+    def _refill_jump(self, entries: list, labels: list) -> None:
+        if labels != list(self.jump.options):
+            self._jump_frames = [f for f, _ in entries]
+            self._refilling = True                      # new options move the selection: no jump
+            try:
+                self.jump.options = labels
+                self.jump.value = None
+            finally:
+                self._refilling = False
+        self.jump.layout.display = None if entries else "none"
 
     def go_to(self, frame: int) -> None:
         """Show ``frame`` (its key's pose, or the interpolated pose)."""
@@ -447,6 +538,7 @@ class PoseEditor:
             lines.append(f"<span style='color:#b00'>render failed: {self._render_error!r}</span>")
         self.status.value = "<br>".join(lines)
         self.warnings = warnings
+        self._update_jump(warnings)
 
     def _request_render(self) -> None:
         """Queue a render of the current state; a newer request replaces a queued one."""
@@ -576,6 +668,8 @@ class PoseEditor:
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
         """Wait until queued renders are shown and every change is saved."""
+        if self._finder is not None:
+            self._finder.join(timeout)
         self._worker.run(lambda scene: None)
         self.session.flush(timeout)
 

@@ -377,9 +377,31 @@ def test_plot_profile(profiles):
         plot_profile(p, wrong=1)
 
 
-def test_key_picker_moves_the_editor(clips):
-    pytest.importorskip("ipywidgets")
+def test_the_editor_lists_the_video_key_candidates_to_jump_to(clips, tmp_path):
+    from humocap.widgets import PoseEditor
+    expected, _ = find_video_keys(clips["square"])
+    editor = PoseEditor(clips["square"], tmp_path / "square.humocap.json")
+    try:
+        assert editor.video_keys is None
+        editor.buttons["find_keys"].click()                  # runs in the background
+        editor.wait()
+        assert editor.video_keys == expected
+        assert "4 suggested key frames" in editor.status.value
+        labels = [label for label, _ in editor.jump.options]
+        assert [label.split(" · ")[-1] for label in labels] == ["first", "motion start", "motion stop",
+                                                                 "last"]
+        editor.jump.value = 2
+        assert editor.session.frame == expected[2].frame
+        editor.buttons["set_key"].click()
+        editor.wait()
+        assert editor.jump.options[2][0].endswith("motion stop · keyed")
+        assert editor.jump.value is None and editor.session.frame == expected[2].frame
+        assert editor.video.cache_info().frames <= 2         # the pass left the frame cache alone
+    finally:
+        editor.close()
 
+
+def test_key_picker_moves_the_editor(clips):
     class Editor:
         def __init__(self, video):
             self.video, self.visited = video, []

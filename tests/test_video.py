@@ -898,15 +898,18 @@ def test_frames_is_sequential_decoding_and_leaves_the_cache_alone(tmp_path):
         truth = [video.frame(i) for i in range(30)]
     with VideoSource(path, cache_mb=64) as video:
         video.frame(7)
-        got = list(video.frames(3, 20))
+        got = list(video.frames(range(3, 20)))
         assert video.cache_info().frames == 1            # only frame 7, from frame() above
         for i, rgb in zip(range(3, 20), got, strict=True):
             np.testing.assert_array_equal(rgb, truth[i])
-        small = next(video.frames(5, size=(32, 24)))
+        small = next(video.frames([5], size=(32, 24)))
         assert small.shape == (24, 32, 3)
-        assert list(video.frames(4, 4)) == []
+        assert list(video.frames([])) == []
+        every_third = list(video.frames(range(0, 30, 3), bgr=True))
+        for i, bgr in zip(range(0, 30, 3), every_third, strict=True):
+            np.testing.assert_array_equal(bgr[..., ::-1], truth[i])
         with pytest.raises(IndexError, match="frame 30"):
-            video.frames(0, 31)
+            video.frames(range(25, 31))
         with pytest.raises(HumocapError, match="size"):
             video.frames(size=(0, 5))
         stream = video.frames()

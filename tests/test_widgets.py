@@ -112,6 +112,22 @@ def test_status_shows_key_count_and_the_over_half_turn_warning(editor):
     assert "more than half a turn" in editor.status.value and "frame 15" in editor.status.value
 
 
+def test_the_go_to_list_takes_you_to_the_frame_for_the_extra_key(editor):
+    assert editor.jump.layout.display == "none"                      # nothing to list yet
+    editor.buttons["set_key"].click()
+    editor.frame_slider.value = 30
+    editor.sliders["HumanoidRoot.y"].value = 270
+    editor.wait()
+    labels = [label for label, _ in editor.jump.options]
+    assert labels == ["⚠    15 · over half turn · HumanoidRoot"] and editor.jump.layout.display is None
+    assert editor.jump.value is None                                 # listing does not jump
+    editor.jump.value = 0
+    assert editor.session.frame == 15
+    editor.sliders["HumanoidRoot.y"].value = 135                      # the extra key: halfway
+    editor.wait()
+    assert 15 in editor.keys.frames and editor.jump.options == ()
+
+
 def test_sliders_are_not_recomputed_while_dragging(editor):
     # at gimbal lock a decomposition would give other angles; the entered ones stay
     editor.sliders["l_shoulder.y"].value = 90
