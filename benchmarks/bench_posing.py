@@ -906,7 +906,7 @@ def run(args, tmp: Path) -> dict:
         res["export_frames"] = n
         render_worker = RenderWorker(lambda: HumanoidScene(warm.skeleton, camera), name="export render")
         closers.append(render_worker.close)
-        decoder = VideoSource(clips[label(SIZES[0])], cache_mb=0)
+        decoder = VideoSource(export_clip, cache_mb=0)
         closers.append(decoder.close)
         rendered: dict[str, list[np.ndarray]] = {}
 

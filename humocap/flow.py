@@ -60,6 +60,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from humocap.errors import HumocapError
 from humocap.video import VideoSource
@@ -173,14 +174,19 @@ class MotionProfile:
     body_speed : numpy.ndarray
         ``(K,)`` px/s: the 99th percentile over the frame (borders excluded) of the
         speed of the picture relative to the camera motion (the flow minus a RANSAC
-        homography fitted to it).  Everything that moves counts: other people too.
+        homography fitted to it).  Everything that moves counts, other people too, unless
+        a `subject` box was given for that frame (see :attr:`on_subject`).
     body_area : numpy.ndarray
         ``(K,)`` fraction of the frame moving relative to the camera (faster than 3 times
         the noise and than 10 px/s).
     noise : numpy.ndarray
-        ``(K,)`` px/s: the median residual speed, the flow's noise level in that frame.
+        ``(K,)`` px/s: the median residual speed, the flow's noise level in that frame
+        (over the whole frame).
     seconds : float
         Wall-clock time the pass took.
+    on_subject : numpy.ndarray or None
+        ``(K,)`` bool: the body speed was measured in the subject's box; None if no
+        `subject` was given.
     """
 
     frames: np.ndarray
@@ -197,6 +203,7 @@ class MotionProfile:
     body_area: np.ndarray
     noise: np.ndarray
     seconds: float
+    on_subject: np.ndarray | None = None
 
     @property
     def times(self) -> np.ndarray:
@@ -217,8 +224,8 @@ class MotionProfile:
 
 # ----------------------------------------------------------------------------- profile
 def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
-                   max_width: int = 320,
-                   progress: ProgressCallback | None = None) -> MotionProfile:
+                   max_width: int = 320, progress: ProgressCallback | None = None,
+                   subject: npt.ArrayLike | None = None) -> MotionProfile:
     """Measure camera and body motion through a video, in one sequential pass.
 
     Parameters
@@ -239,6 +246,13 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
         ``progress(done, total)`` with analysed frames done and in all: called with
         ``(0, total)`` first, at most 20 times a second after that, and with
         ``(total, total)`` at the end.
+    subject : array_like, shape (n_frames, 4), optional
+        Where the person to pose is, per frame of the video: a box ``x0, y0, x1, y1`` in
+        video pixels (a row of NaN where unknown).  The body speed is then measured in
+        the box (the two frames' boxes together) instead of over the whole frame, so
+        that other people, traffic or trees do not hide the subject's starts and stops.
+        The editor makes these boxes from the posed keys
+        (:meth:`humocap.widgets.PoseEditor.subject_boxes`).
 
     Returns
     -------
@@ -275,7 +289,8 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
         raise HumocapError(f"progress: expected a callable(done, total), got {progress!r}")
     if not isinstance(video, VideoSource):
         with VideoSource(video, cache_mb=0) as src:
-            return motion_profile(src, step=step, max_width=max_width, progress=progress)
+            return motion_profile(src, step=step, max_width=max_width, progress=progress,
+                                  subject=subject)
 
     t0 = time.perf_counter()
     n = len(video)
@@ -287,12 +302,14 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
     scale = min(1.0, max_width / vw)
     size = (max(16, round(vw * scale)), max(16, round(vh * scale)))
     fit = _CameraFit(size)
+    boxes = None if subject is None else _check_subject(subject, n) * (size[0] / vw)
 
     shift = np.zeros((k_total, 2))
     rotation = np.zeros(k_total)
     zoom = np.zeros(k_total)
     speed = np.zeros(k_total)
     inliers = np.ones(k_total)
+    on_subject = np.zeros(k_total, bool)
     body = np.zeros(k_total)
     area = np.zeros(k_total)
     noise = np.zeros(k_total)
@@ -303,14 +320,19 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
         if prev is not None:
             per_s = video.fps / float(frames[k] - frames[k - 1])
             flow = cv2.calcOpticalFlowFarneback(prev, gray, None, *_FARNEBACK)
-            m = fit(prev, flow)
-            (tx, ty), rot, logzoom, rms, inl, resid = m
+            (tx, ty), rot, logzoom, rms, inl, resid2d, margin = fit(prev, flow)
+            resid = resid2d.ravel()
             shift[k] = tx * per_s, ty * per_s
             rotation[k] = rot * per_s
             zoom[k] = logzoom * per_s
             speed[k] = rms * per_s
             inliers[k] = inl
             pct, med = np.percentile(resid, [_PERCENTILE, 50.0])
+            if boxes is not None:                   # the subject's box, both frames
+                inside = _crop(resid2d, margin, boxes[frames[k - 1]], boxes[frames[k]])
+                if inside is not None:
+                    pct = np.percentile(inside, _PERCENTILE)
+                    on_subject[k] = True
             body[k] = pct * per_s
             noise[k] = med * per_s
             moving = max(_AREA_FACTOR * med * per_s, _AREA_MIN) / per_s
@@ -318,17 +340,53 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
         prev = gray
         report(k + 1)
     if k_total > 1:
-        for a in (shift, rotation, zoom, speed, inliers, body, area, noise):
+        for a in (shift, rotation, zoom, speed, inliers, on_subject, body, area, noise):
             a[0] = a[1]
     report.done()
     arrays = {"camera_shift": shift, "camera_rotation": rotation, "camera_zoom": zoom,
               "camera_speed": speed, "camera_inliers": inliers, "body_speed": body,
               "body_area": area, "noise": noise}
+    if boxes is not None:
+        arrays["on_subject"] = on_subject
     for a in arrays.values():
         a.setflags(write=False)
     frames.setflags(write=False)
     return MotionProfile(frames=frames, fps=float(video.fps), n_frames=n, size=size,
                          video_size=(vw, vh), seconds=time.perf_counter() - t0, **arrays)
+
+
+def _check_subject(subject: npt.ArrayLike, n: int) -> np.ndarray:
+    try:
+        boxes = np.array(subject, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise HumocapError(f"subject: expected ({n}, 4) boxes x0, y0, x1, y1, got "
+                           f"{type(subject).__name__}") from None
+    if boxes.shape != (n, 4):
+        raise HumocapError(f"subject: expected ({n}, 4) boxes x0, y0, x1, y1 (one per frame of "
+                           f"the video), got shape {boxes.shape}")
+    known = np.all(np.isfinite(boxes), axis=1)
+    bad = known & ((boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1]))
+    if np.any(bad):
+        f = int(np.flatnonzero(bad)[0])
+        raise HumocapError(f"subject: frame {f}: box {boxes[f].tolist()} is empty "
+                           "(expected x0 < x1 and y0 < y1)")
+    boxes[~known] = np.nan
+    return boxes
+
+
+def _crop(resid: np.ndarray, margin: int, *boxes: np.ndarray) -> np.ndarray | None:
+    """The residual inside the union of `boxes` (analysis pixels), or None if a box is
+    unknown or the union covers under 64 analysed pixels."""
+    if not all(np.all(np.isfinite(b)) for b in boxes):
+        return None
+    x0, y0 = (min(b[i] for b in boxes) - margin for i in (0, 1))
+    x1, y1 = (max(b[i] for b in boxes) - margin for i in (2, 3))
+    h, w = resid.shape
+    r0, r1 = max(0, math.floor(y0)), min(h, math.ceil(y1))
+    c0, c1 = max(0, math.floor(x0)), min(w, math.ceil(x1))
+    if r1 <= r0 or c1 <= c0 or (r1 - r0) * (c1 - c0) < 64:
+        return None
+    return resid[r0:r1, c0:c1]
 
 
 class _CameraFit:
@@ -392,8 +450,8 @@ class _CameraFit:
                                           - xs)
         fy = flow[m:h - m, m:w - m, 1] - ((hom[1, 0] * xs + hom[1, 1] * ys + hom[1, 2]) / den
                                           - ys)
-        resid = cv2.magnitude(fx, fy).ravel()
-        return centre_shift, rot, logzoom, rms, inl, resid
+        resid = cv2.magnitude(fx, fy)           # (h - 2m, w - 2m): pixel (m + r, m + c)
+        return centre_shift, rot, logzoom, rms, inl, resid, m
 
 
 def _gray_frames(video: VideoSource, frames: np.ndarray, size: tuple[int, int]):
@@ -945,12 +1003,13 @@ def contact_sheet(video: VideoSource | str | os.PathLike,
 # ----------------------------------------------------------------------------- notebook
 def find_video_keys(video: VideoSource | str | os.PathLike, *, step: int = 1,
                     max_width: int = 320, progress: ProgressCallback | None = None,
+                    subject: npt.ArrayLike | None = None,
                     **thresholds) -> tuple[list[KeyCandidate], MotionProfile]:
     """:func:`motion_profile` then :func:`suggest_video_keys`, in one call.
 
     Parameters
     ----------
-    video, step, max_width, progress
+    video, step, max_width, progress, subject
         As :func:`motion_profile`.
     **thresholds
         Keyword arguments of :func:`suggest_video_keys` (``min_gap_s``, ``motion_on``,
@@ -966,7 +1025,8 @@ def find_video_keys(video: VideoSource | str | os.PathLike, *, step: int = 1,
     >>> for k in keys:                                          # doctest: +SKIP
     ...     print(k.frame, k.kind, k.reason)
     """
-    profile = motion_profile(video, step=step, max_width=max_width, progress=progress)
+    profile = motion_profile(video, step=step, max_width=max_width, progress=progress,
+                             subject=subject)
     return suggest_video_keys(profile, **thresholds), profile
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+import warnings
 from pathlib import Path
 from typing import Callable
 
@@ -336,12 +337,15 @@ class PoseEditor:
         in a background thread, and list them under "go to" (:attr:`video_keys`).
 
         Where the person starts or stops moving and where the camera starts or stops
-        moving, the method's key-frame rules.  `thresholds` go to
+        moving, the method's key-frame rules.  Once there are keys, the person's motion
+        is measured around the posed model only (:meth:`subject_boxes`), so that other
+        people in the picture do not count.  `thresholds` go to
         :func:`humocap.flow.suggest_video_keys`; ``wait=True`` returns when done.
         """
         if self._finder is not None and self._finder.is_alive():
             raise HumocapError("already looking for key frames in the video")
         from .flow import find_video_keys
+        subject = self.subject_boxes() if len(self.keys) else None
         bar = self.find_progress
         bar.value, bar.bar_style, bar.layout.display = 0, "", None
         self.buttons["find_keys"].disabled = True
@@ -351,7 +355,8 @@ class PoseEditor:
 
         def run() -> None:
             try:
-                self.video_keys, _ = find_video_keys(self.video, progress=progress, **thresholds)
+                self.video_keys, _ = find_video_keys(self.video, progress=progress,
+                                                     subject=subject, **thresholds)
             except BaseException as exc:  # shown in the status line
                 self.notice = f"finding key frames failed: {exc}"
             else:
@@ -365,6 +370,20 @@ class PoseEditor:
         self._finder.start()
         if wait:
             self._finder.join()
+
+    def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
+        """Where the posed model is on every frame: ``(n_frames, 4)`` boxes ``x0, y0, x1,
+        y1`` in video pixels, around the interpolated motion's projected joints, grown by
+        `margin` times the box's height on each side (joints are centres; limbs and
+        clothes are wider).  Needs at least one key; between and beyond keys the box
+        follows the interpolation, so it is only as good as the keys are spread."""
+        motion = self.session.motion()
+        uv = self.camera.project(motion.joint_positions())              # (F, J, 2)
+        with warnings.catch_warnings():                 # a model wholly behind the camera
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)      # NaN: no box there
+        grow = margin * (hi[:, 1:] - lo[:, 1:])
+        return np.hstack([lo - grow, hi + grow])
 
     def _update_jump(self, warnings: list) -> None:
         """The "go to" list: the keys' warnings, then the video's candidate key frames."""

@@ -377,6 +377,36 @@ def test_plot_profile(profiles):
         plot_profile(p, wrong=1)
 
 
+def crowd_frames():
+    """The square's clip with a second square swaying below it all the time."""
+    for i, f in enumerate(square_frames()):
+        x = 420 + round(50 * np.sin(2 * np.pi * i / 30))
+        f[270:330, x:x + 60] = SQUARE[::-1]
+        yield f
+
+
+def test_a_subject_box_keeps_other_movers_out_of_the_body_motion(tmp_path):
+    path = tmp_path / "crowd.mp4"
+    write_video(path, crowd_frames(), FPS)
+    whole, _ = find_video_keys(path)
+    # the swaying square keeps the whole frame moving: the subject's start and stop are lost
+    assert not any(k.kind == "motion_start" and abs(k.frame - STILL_UNTIL) <= TOL for k in whole)
+    boxes = np.tile([90.0, 140.0, 290.0, 220.0], (N, 1))        # around the square's path
+    boxes[:5] = np.nan                                           # unknown there: whole frame
+    keys, profile = find_video_keys(path, subject=boxes)
+    starts = [k.frame for k in keys if k.kind == "motion_start"]
+    stops = [k.frame for k in keys if k.kind == "motion_stop"]
+    assert len(starts) == 1 and abs(starts[0] - STILL_UNTIL) <= TOL, keys
+    assert len(stops) == 1 and abs(stops[0] - MOVE_UNTIL) <= TOL, keys
+    assert profile.on_subject.tolist() == [k >= 6 for k in range(N)]
+    assert motion_profile(path, step=3).on_subject is None
+    with pytest.raises(HumocapError, match=r"subject: expected \(90, 4\)"):
+        motion_profile(path, subject=boxes[:10])
+    boxes[40, 2] = 10
+    with pytest.raises(HumocapError, match="subject: frame 40: box .* is empty"):
+        motion_profile(path, subject=boxes)
+
+
 def test_the_editor_lists_the_video_key_candidates_to_jump_to(clips, tmp_path):
     from humocap.widgets import PoseEditor
     expected, _ = find_video_keys(clips["square"])
@@ -397,6 +427,10 @@ def test_the_editor_lists_the_video_key_candidates_to_jump_to(clips, tmp_path):
         assert editor.jump.options[2][0].endswith("motion stop · keyed")
         assert editor.jump.value is None and editor.session.frame == expected[2].frame
         assert editor.video.cache_info().frames <= 2         # the pass left the frame cache alone
+        boxes = editor.subject_boxes()                       # from the key: around the model
+        assert boxes.shape == (len(editor.video), 4)
+        pelvis = editor.camera.project(editor.session.motion().joint_positions()[:, 0])
+        assert np.all((boxes[:, :2] < pelvis) & (pelvis < boxes[:, 2:]))
     finally:
         editor.close()
 

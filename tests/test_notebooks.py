@@ -77,3 +77,5 @@ def test_posing_notebook_suggests_key_frames_on_the_real_clip(posing, shared_dat
     assert frames[0] == 0 and frames[-1] == 204 and frames == sorted(set(frames))   # the 205-frame clip
     assert 3 <= len(frames) <= 30
     assert {"camera_start", "camera_stop"} <= kinds
+    listed = re.search(r"go to: \[(.*)\] \.\.\.", posing).group(1)    # the editor's jump list
+    assert re.findall(r"◆ +(\d+) ·", listed) == [str(f) for f in frames[:4]]
