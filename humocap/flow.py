@@ -52,6 +52,7 @@ Conventions as everywhere in humocap: frames are 0-based indices of the video, t
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -302,7 +303,8 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
     scale = min(1.0, max_width / vw)
     size = (max(16, round(vw * scale)), max(16, round(vh * scale)))
     fit = _CameraFit(size)
-    boxes = None if subject is None else _check_subject(subject, n) * (size[0] / vw)
+    boxes = None if subject is None else (_check_subject(subject, n)
+                                          * np.tile([size[0] / vw, size[1] / vh], 2))
 
     shift = np.zeros((k_total, 2))
     rotation = np.zeros(k_total)
@@ -316,29 +318,30 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
 
     report = _Reporter(progress, k_total)
     prev = None
-    for k, gray in enumerate(_gray_frames(video, frames, size)):
-        if prev is not None:
-            per_s = video.fps / float(frames[k] - frames[k - 1])
-            flow = cv2.calcOpticalFlowFarneback(prev, gray, None, *_FARNEBACK)
-            (tx, ty), rot, logzoom, rms, inl, resid2d, margin = fit(prev, flow)
-            resid = resid2d.ravel()
-            shift[k] = tx * per_s, ty * per_s
-            rotation[k] = rot * per_s
-            zoom[k] = logzoom * per_s
-            speed[k] = rms * per_s
-            inliers[k] = inl
-            pct, med = np.percentile(resid, [_PERCENTILE, 50.0])
-            if boxes is not None:                   # the subject's box, both frames
-                inside = _crop(resid2d, margin, boxes[frames[k - 1]], boxes[frames[k]])
-                if inside is not None:
-                    pct = np.percentile(inside, _PERCENTILE)
-                    on_subject[k] = True
-            body[k] = pct * per_s
-            noise[k] = med * per_s
-            moving = max(_AREA_FACTOR * med * per_s, _AREA_MIN) / per_s
-            area[k] = np.count_nonzero(resid > moving) / resid.size
-        prev = gray
-        report(k + 1)
+    with contextlib.closing(_gray_frames(video, frames, size)) as grays:  # ends the decoder on errors
+        for k, gray in enumerate(grays):
+            if prev is not None:
+                per_s = video.fps / float(frames[k] - frames[k - 1])
+                flow = cv2.calcOpticalFlowFarneback(prev, gray, None, *_FARNEBACK)
+                (tx, ty), rot, logzoom, rms, inl, resid2d, margin = fit(prev, flow)
+                resid = resid2d.ravel()
+                shift[k] = tx * per_s, ty * per_s
+                rotation[k] = rot * per_s
+                zoom[k] = logzoom * per_s
+                speed[k] = rms * per_s
+                inliers[k] = inl
+                pct, med = np.percentile(resid, [_PERCENTILE, 50.0])
+                if boxes is not None:                   # the subject's box, both frames
+                    inside = _crop(resid2d, margin, boxes[frames[k - 1]], boxes[frames[k]])
+                    if inside is not None:
+                        pct = np.percentile(inside, _PERCENTILE)
+                        on_subject[k] = True
+                body[k] = pct * per_s
+                noise[k] = med * per_s
+                moving = max(_AREA_FACTOR * med * per_s, _AREA_MIN) / per_s
+                area[k] = np.count_nonzero(resid > moving) / resid.size
+            prev = gray
+            report(k + 1)
     if k_total > 1:
         for a in (shift, rotation, zoom, speed, inliers, on_subject, body, area, noise):
             a[0] = a[1]
@@ -456,8 +459,9 @@ class _CameraFit:
 
 def _gray_frames(video: VideoSource, frames: np.ndarray, size: tuple[int, int]):
     """Yield the analysis frames (grayscale uint8 at `size`), decoded a few frames ahead."""
-    for rgb in video.frames(frames, size=size):
-        yield cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    with contextlib.closing(video.frames(frames, size=size)) as stream:
+        for rgb in stream:
+            yield cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
 
 class _Reporter:

@@ -30,6 +30,7 @@ import os
 import re
 import sys
 import atexit
+import copy
 import threading
 import time
 import weakref
@@ -509,14 +510,15 @@ class VideoSource:
         """Exact frames, in order, decoded ahead in a background thread.
 
         For one pass over the video (export, analysis): decoding runs on while the
-        caller works on earlier frames, on a decoder of its own for increasing indices
-        (``frame``/``preview`` stay as fast meanwhile), and the frame cache is left alone.
+        caller works on earlier frames, on a decoder of its own (``frame`` and ``preview``
+        stay as fast meanwhile, and the frame cache is left alone).
 
         Parameters
         ----------
         indices : iterable of int, optional
             0-based frame indices, e.g. ``range(0, len(video), 5)``; default: every frame.
-            Increasing indices decode sequentially, the fast way.
+            Increasing indices close together decode on without seeking, the fast way;
+            any others are reached by exact seeks, as :meth:`frame` does.
         size : (width, height), optional
             Scale the frames to this size (see :func:`resize`).
         bgr : bool
@@ -535,20 +537,19 @@ class VideoSource:
         """
         order = range(self.n_frames) if indices is None else [self._index(i) for i in indices]
         if size is not None:
-            resize(np.zeros((1, 1, 3), np.uint8), size)  # checked now, not in the thread
+            _check_size(size)                               # now, not in the thread
 
         self._check_open()
         scale = size is not None and tuple(size) != self.size
-        increasing = all(a < b for a, b in zip(order, order[1:])) if isinstance(order, list) else True
-        # Increasing indices of a video file: a capture of its own, decoding on one thread,
-        # so the shared one stays free for scrubbing and a core for the caller's work.
-        own = isinstance(self._reader, _VideoFile) and increasing
 
         def stream() -> Iterator[np.ndarray]:
-            reader = _SequentialReader(self._reader) if own else None
+            # A video file gets a capture of its own, decoding on one thread: the shared
+            # one stays free for scrubbing, and a core for the caller's work.
+            reader = self._reader.twin() if isinstance(self._reader, _VideoFile) else None
 
             def exact(i: int) -> np.ndarray:
                 if reader is not None:
+                    self._check_open()              # closing the source ends the pass
                     image = reader.read(i, bgr)
                 else:
                     with self._lock:
@@ -790,6 +791,19 @@ class _VideoFile:
                                   "(not a video, an unsupported codec, or truncated)")
         return cap
 
+    def twin(self) -> _VideoFile:
+        """The same file on a capture of its own that decodes on one thread (the frame
+        count, timestamps and key frames are shared, not measured again)."""
+        twin = copy.copy(self)
+        threads = getattr(cv2, "CAP_PROP_N_THREADS", None)
+        twin._cap = cv2.VideoCapture(str(self.path), self.backend,
+                                     [threads, 1] if threads is not None else [])
+        if not twin._cap.isOpened():
+            raise FileFormatError(self.path, "OpenCV cannot open this file again (was it "
+                                  "moved or deleted?)")
+        twin._next, twin.closed = 0, False
+        return twin
+
     def read(self, i: int, bgr: bool = False) -> np.ndarray:
         self._grab(i)
         ok, image = self._cap.retrieve()
@@ -879,39 +893,6 @@ class _VideoFile:
     def close(self) -> None:
         self._cap.release()
         self.closed = True
-
-
-class _SequentialReader:
-    """Frames of a video file at increasing indices, from a capture of its own that
-    decodes on one thread: frame ``i`` is by definition the ``i``-th frame decoded."""
-
-    def __init__(self, video: _VideoFile):
-        self.path, self.n_frames = video.path, video.n_frames
-        threads = getattr(cv2, "CAP_PROP_N_THREADS", None)
-        params = [threads, 1] if threads is not None else []
-        self._cap = cv2.VideoCapture(str(video.path), video.backend, params)
-        if not self._cap.isOpened():
-            raise FileFormatError(video.path, "OpenCV cannot open this file again (was it "
-                                  "moved or deleted?)")
-        self._next = 0
-
-    def read(self, i: int, bgr: bool) -> np.ndarray:
-        if i < self._next:  # pragma: no cover - VideoSource.frames sends increasing indices
-            raise HumocapError(f"{self.path}: frame {i} is behind this sequential reader")
-        while self._next < i:
-            if not self._cap.grab():
-                raise FileFormatError(self.path, f"frame {self._next} could not be decoded "
-                                      "(was the file changed while open?)")
-            self._next += 1
-        ok, image = self._cap.read()
-        if not ok:
-            raise FileFormatError(self.path, f"frame {i} could not be decoded (was the file "
-                                  "changed while open?)")
-        self._next = i + 1
-        return image if bgr else cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-
-    def close(self) -> None:
-        self._cap.release()
 
 
 class _ImageFolder:
@@ -1008,8 +989,11 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     _check_fps(fps)
     if not path.parent.is_dir():
         raise HumocapError(f"{path}: the folder {path.parent} does not exist")
-    with atomic_replace(path, suffix=path.suffix) as tmp:
-        _write_frames(tmp, frames, fps, codec, bgr, shown=path)
+    try:
+        with atomic_replace(path, suffix=path.suffix) as tmp:
+            _write_frames(tmp, frames, fps, codec, bgr, shown=path)
+    except OSError as exc:   # a folder we may not write to, a full disk
+        raise HumocapError(f"{path}: cannot write the video: {exc.strerror or exc}") from exc
 
 
 def _write_frames(file: Path, frames: Iterable[np.ndarray], fps: float, codec: str,
@@ -1049,18 +1033,23 @@ def _write_frames(file: Path, frames: Iterable[np.ndarray], fps: float, codec: s
             writer.release()
 
 
+def _check_size(size: object) -> tuple[int, int]:
+    try:
+        w, h = (operator.index(v) for v in size)
+    except (TypeError, ValueError):
+        raise HumocapError(f"size: expected (width, height) in whole pixels, got {size!r}") from None
+    if not (1 <= w <= 1 << 15 and 1 <= h <= 1 << 15):
+        raise HumocapError(f"size: expected (width, height) of 1 to 32768 pixels, got {size!r}")
+    return w, h
+
+
 def resize(frame_rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """The frame scaled to ``size = (width, height)``: area averaging down, bilinear up."""
     frame = np.asarray(frame_rgb)
     if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
         raise HumocapError(f"frame_rgb: expected an RGB uint8 image (H, W, 3), got "
                            f"{frame.dtype} {frame.shape}")
-    try:
-        w, h = (operator.index(v) for v in size)
-    except (TypeError, ValueError):
-        raise HumocapError(f"size: expected (width, height) in whole pixels, got {size!r}") from None
-    if w < 1 or h < 1:
-        raise HumocapError(f"size: expected (width, height) of at least 1 pixel, got {size!r}")
+    w, h = _check_size(size)
     if (w, h) == (frame.shape[1], frame.shape[0]):
         return frame.copy()
     shrink = w < frame.shape[1] and h < frame.shape[0]
@@ -1086,3 +1075,6 @@ def _pipelined(fn: Callable, items: Iterable, ahead: int = _AHEAD) -> Iterator:
                 yield pending.popleft().result()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+            close = getattr(items, "close", None)       # a generator feeding us: end it too
+            if close is not None:
+                close()

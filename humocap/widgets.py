@@ -27,6 +27,7 @@ Without this, merely looking at an interpolated frame would record a key there.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -72,6 +73,10 @@ def _groups(skeleton: Skeleton) -> dict[str, list[str]]:
     if rest:
         out["Other joints"] = rest
     return out
+
+
+class _Stopped(Exception):
+    """Raised in a background key-frame search to end it (the editor is closing)."""
 
 
 class PoseEditor:
@@ -138,10 +143,12 @@ class PoseEditor:
         self._frame_memo = None
         self._render_error: BaseException | None = None
         self.video_keys = None
-        self._finder = None
-        self._jump_frames: list[int] = []
-        self._refilling = False
-        self._jump_lock = threading.Lock()
+        self._finder: threading.Thread | None = None
+        self._finder_note = ""
+        self._finder_error: BaseException | None = None
+        self._closing = threading.Event()
+        self._local = threading.local()                  # per thread: refilling the "go to" list
+        self._jump_lock = threading.RLock()
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
         from .render import HumanoidScene, RenderWorker
@@ -149,6 +156,7 @@ class PoseEditor:
         self._worker = RenderWorker(lambda: HumanoidScene(self.skeleton, cam))
         start = state.get("frame", 0)
         self.go_to(start if isinstance(start, int) and 0 <= start < len(self.video) else 0)
+        self._ready = True
 
     # ------------------------------------------------------------------ set-up
     def _open_keys(self, skeleton: Skeleton | None, camera: Camera | None) -> KeyframeSet:
@@ -328,9 +336,16 @@ class PoseEditor:
             raise HumocapError("no key after this frame")
         self.frame_slider.value = f
 
-    def _on_jump(self, index: int | None) -> None:
-        if not self._refilling and index is not None and 0 <= index < len(self._jump_frames):
-            self.go_to(self._jump_frames[index])
+    def _on_jump(self, value: tuple[int, int] | None) -> None:
+        if getattr(self._local, "refilling", False) or value is None:
+            return
+        self.go_to(value[1])
+        with self._jump_lock:
+            self._local.refilling = True                # clear it, so the entry can be picked again
+            try:
+                self.jump.value = None
+            finally:
+                self._local.refilling = False
 
     def find_video_keys(self, wait: bool = False, **thresholds) -> None:
         """Find candidate key frames in the video (:func:`humocap.flow.find_video_keys`)
@@ -340,79 +355,95 @@ class PoseEditor:
         moving, the method's key-frame rules.  Once there are keys, the person's motion
         is measured around the posed model only (:meth:`subject_boxes`), so that other
         people in the picture do not count.  `thresholds` go to
-        :func:`humocap.flow.suggest_video_keys`; ``wait=True`` returns when done.
+        :func:`humocap.flow.suggest_video_keys` (checked here, at once).  ``wait=True``
+        returns when done and raises what went wrong; otherwise the status line says.
         """
+        import inspect
+
+        from .flow import find_video_keys, suggest_video_keys
         if self._finder is not None and self._finder.is_alive():
             raise HumocapError("already looking for key frames in the video")
-        from .flow import find_video_keys
+        try:
+            inspect.signature(suggest_video_keys).bind(None, **thresholds)
+        except TypeError as exc:
+            raise HumocapError(f"find_video_keys: {exc}") from None
         subject = self.subject_boxes() if len(self.keys) else None
         bar = self.find_progress
         bar.value, bar.bar_style, bar.layout.display = 0, "", None
         self.buttons["find_keys"].disabled = True
+        self._finder_error = None
+        stop = self._closing
 
         def progress(done: int, total: int) -> None:
+            if stop.is_set():
+                raise _Stopped
             bar.max, bar.value = max(total, 1), done
 
         def run() -> None:
             try:
-                self.video_keys, _ = find_video_keys(self.video, progress=progress,
-                                                     subject=subject, **thresholds)
-            except BaseException as exc:  # shown in the status line
-                self.notice = f"finding key frames failed: {exc}"
+                found, _ = find_video_keys(self.video, progress=progress, subject=subject,
+                                           **thresholds)
+            except _Stopped:
+                return
+            except BaseException as exc:  # noqa: BLE001 - shown in the status line; raised by wait=True
+                self._finder_error = exc
+                self._finder_note = f"finding key frames failed: {exc}"
             else:
-                self.notice = f"{len(self.video_keys)} suggested key frames: see “go to”"
+                self.video_keys = found
+                self._finder_note = f"{len(found)} suggested key frames: see “go to”"
                 bar.layout.display = "none"
-            finally:
-                self.buttons["find_keys"].disabled = False
-                self._update_status()
+            self.buttons["find_keys"].disabled = False
+            self._update_status()
 
         self._finder = threading.Thread(target=run, name="humocap-find-keys", daemon=True)
         self._finder.start()
         if wait:
             self._finder.join()
+            if self._finder_error is not None:
+                raise self._finder_error
 
     def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
         """Where the posed model is on every frame: ``(n_frames, 4)`` boxes ``x0, y0, x1,
         y1`` in video pixels, around the interpolated motion's projected joints, grown by
         `margin` times the box's height on each side (joints are centres; limbs and
         clothes are wider).  Needs at least one key; between and beyond keys the box
-        follows the interpolation, so it is only as good as the keys are spread."""
+        follows the interpolation, so it is only as good as the keys are spread.  A row
+        is NaN where the model does not project to a box (behind the camera)."""
         motion = self.session.motion()
         uv = self.camera.project(motion.joint_positions())              # (F, J, 2)
         with warnings.catch_warnings():                 # a model wholly behind the camera
             warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)      # NaN: no box there
+            lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
         grow = margin * (hi[:, 1:] - lo[:, 1:])
-        return np.hstack([lo - grow, hi + grow])
+        boxes = np.hstack([lo - grow, hi + grow])
+        boxes[~np.all(hi > lo, axis=1)] = np.nan        # no joint, or a single one, in view
+        return boxes
 
     def _update_jump(self, warnings: list) -> None:
-        """The "go to" list: the keys' warnings, then the video's candidate key frames."""
-        fps = self.video.fps
-        entries = []
-        for w in warnings:
-            frame = w.suggested_frame if w.suggested_frame is not None else w.frame
-            if 0 <= frame < len(self.video):
-                entries.append((frame, f"⚠ {frame:>5} · {w.kind.replace('_', ' ')}"
-                                       + (f" · {w.joint}" if w.joint else "")))
-        keys = set(self.keys.frames)
-        for c in self.video_keys or []:
-            done = " · keyed" if c.frame in keys else ""
-            entries.append((c.frame, f"◆ {c.frame:>5} · {c.frame / fps:6.2f} s · "
-                                     f"{c.kind.replace('_', ' ')}{done}"))
-        labels = [(label, n) for n, (_, label) in enumerate(entries)]
+        """The "go to" list: the keys' warnings, then the video's candidate key frames.
+        Each entry's value is ``(position, frame)``."""
         with self._jump_lock:                          # status updates come from several threads
-            self._refill_jump(entries, labels)
-
-    def _refill_jump(self, entries: list, labels: list) -> None:
-        if labels != list(self.jump.options):
-            self._jump_frames = [f for f, _ in entries]
-            self._refilling = True                      # new options move the selection: no jump
-            try:
-                self.jump.options = labels
-                self.jump.value = None
-            finally:
-                self._refilling = False
-        self.jump.layout.display = None if entries else "none"
+            fps = self.video.fps
+            entries = []
+            for w in warnings:
+                frame = w.suggested_frame if w.suggested_frame is not None else w.frame
+                if 0 <= frame < len(self.video):
+                    entries.append((frame, f"⚠ {frame:>5} · {w.kind.replace('_', ' ')}"
+                                           + (f" · {w.joint}" if w.joint else "")))
+            keys = set(self.keys.frames)
+            for c in self.video_keys or []:
+                done = " · keyed" if c.frame in keys else ""
+                label = f"◆ {c.frame:>5} · {c.frame / fps:6.2f} s · {c.kind.replace('_', ' ')}{done}"
+                entries.append((c.frame, label))
+            options = [(label, (n, frame)) for n, (frame, label) in enumerate(entries)]
+            if options != [tuple(o) for o in self.jump.options]:
+                self._local.refilling = True            # new options move the selection: no jump
+                try:
+                    self.jump.options = options
+                    self.jump.value = None
+                finally:
+                    self._local.refilling = False
+            self.jump.layout.display = None if entries else "none"
 
     def go_to(self, frame: int) -> None:
         """Show ``frame`` (its key's pose, or the interpolated pose)."""
@@ -530,7 +561,7 @@ class PoseEditor:
         self.frame_label.value = (f"{s.frame} / {len(self.video) - 1} · {s.frame / self.video.fps:.2f} s · {kind}")
 
     def _on_proxy_progress(self, done: int, total: int) -> None:
-        if done >= total and hasattr(self, "status"):
+        if done >= total and getattr(self, "_ready", False):
             self._update_status()
 
     def _update_status(self) -> None:
@@ -551,8 +582,9 @@ class PoseEditor:
             lines.append(f"⚠ {w}")
         if len(warnings) > 8:
             lines.append(f"… and {len(warnings) - 8} more warnings")
-        if self.notice:
-            lines.append(f"<i>{self.notice}</i>")
+        for note in (self.notice, self._finder_note):
+            if note:
+                lines.append(f"<i>{note}</i>")
         if self._render_error is not None:
             lines.append(f"<span style='color:#b00'>render failed: {self._render_error!r}</span>")
         self.status.value = "<br>".join(lines)
@@ -649,17 +681,19 @@ class PoseEditor:
         bgr = view == "skeleton"
 
         def frames():
-            for f, image in enumerate(self.video.frames(size=camera.size, bgr=bgr)):
-                if bgr:
-                    yield draw_skeleton(image, camera.project(positions[f]), self.skeleton.parents,
-                                        color=SKELETON_COLOR[::-1])
-                else:
-                    yield self._worker.run(lambda scene, f=f, rgb=image: self._draw(
-                        scene, rgb, positions[f], transforms[f], view, alpha, camera))
-                if bar is not None and (f % 10 == 9 or f == len(positions) - 1):
-                    bar.value = f + 1
+            with contextlib.closing(self.video.frames(size=camera.size, bgr=bgr)) as stream:
+                for f, image in enumerate(stream):
+                    if bgr:
+                        yield draw_skeleton(image, camera.project(positions[f]), self.skeleton.parents,
+                                            color=SKELETON_COLOR[::-1])
+                    else:
+                        yield self._worker.run(lambda scene, f=f, rgb=image: self._draw(
+                            scene, rgb, positions[f], transforms[f], view, alpha, camera))
+                    if bar is not None and (f % 10 == 9 or f == len(positions) - 1):
+                        bar.value = f + 1
 
-        write_video(path, frames(), self.video.fps, bgr=bgr)
+        with contextlib.closing(frames()) as overlay:   # on an error too: stop the decoder
+            write_video(path, overlay, self.video.fps, bgr=bgr)
         if bar is not None:
             bar.bar_style = "success"
         return Path(path)
@@ -686,13 +720,18 @@ class PoseEditor:
 
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
-        """Wait until queued renders are shown and every change is saved."""
-        if self._finder is not None:
+        """Wait until a key-frame search (:meth:`find_video_keys`) has finished, queued
+        renders are shown and every change is saved (each at most `timeout` seconds)."""
+        if self._finder is not None:                    # suggesting key frames
             self._finder.join(timeout)
         self._worker.run(lambda scene: None)
         self.session.flush(timeout)
 
     def close(self) -> None:
-        """Save and stop the render thread (the video stays open: it may be shared)."""
+        """Save, stop a key-frame search and the render thread (the video stays open: it
+        may be shared)."""
+        self._closing.set()
+        if self._finder is not None:
+            self._finder.join(5.0)                      # it stops at its next progress step
         self.session.close()
         self._worker.close()

@@ -420,12 +420,18 @@ def test_the_editor_lists_the_video_key_candidates_to_jump_to(clips, tmp_path):
         labels = [label for label, _ in editor.jump.options]
         assert [label.split(" · ")[-1] for label in labels] == ["first", "motion start", "motion stop",
                                                                  "last"]
-        editor.jump.value = 2
+        editor.jump.value = editor.jump.options[2][1]
         assert editor.session.frame == expected[2].frame
         editor.buttons["set_key"].click()
         editor.wait()
         assert editor.jump.options[2][0].endswith("motion stop · keyed")
         assert editor.jump.value is None and editor.session.frame == expected[2].frame
+        with pytest.raises(HumocapError, match="motion_onn"):
+            editor.find_video_keys(motion_onn=3)             # a misspelt threshold: at once
+        with pytest.raises(HumocapError, match="min_gap_s"):
+            editor.find_video_keys(wait=True, min_gap_s=-1)  # refused in the thread, raised here
+        assert "finding key frames failed" in editor.status.value
+        assert editor.video_keys == expected                 # the last good list stays
         assert editor.video.cache_info().frames <= 2         # the pass left the frame cache alone
         boxes = editor.subject_boxes()                       # from the key: around the model
         assert boxes.shape == (len(editor.video), 4)

@@ -912,10 +912,30 @@ def test_frames_is_sequential_decoding_and_leaves_the_cache_alone(tmp_path):
             video.frames(range(25, 31))
         with pytest.raises(HumocapError, match="size"):
             video.frames(size=(0, 5))
+        np.testing.assert_array_equal(next(video.frames([29])), truth[29])   # a seek, not 29 decodes
+        np.testing.assert_array_equal(np.stack(list(video.frames([9, 2, 2, 25]))),
+                                      np.stack([truth[i] for i in (9, 2, 2, 25)]))
         stream = video.frames()
         next(stream)
-        stream.close()                                   # stops the decoder thread
+        stream.close()
+        assert not io_threads()                          # the decoder thread has ended
         np.testing.assert_array_equal(next(iter(video)), truth[0])
+
+
+def io_threads() -> list[str]:
+    time.sleep(0.05)
+    return [t.name for t in threading.enumerate() if t.name.startswith("humocap-io")]
+
+
+def test_a_refused_frame_ends_the_decoder_feeding_write_video(tmp_path):
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(30)])
+    with VideoSource(path) as video:
+        def shrunk():
+            for i, rgb in enumerate(video.frames()):
+                yield rgb if i < 3 else rgb[:10]
+        with pytest.raises(HumocapError, match="frame 3 is 128x10"):
+            write_video(tmp_path / "out.mp4", shrunk(), FPS)
+        assert not io_threads()
 
 
 # --- packaging ------------------------------------------------------------------------

@@ -121,7 +121,11 @@ def test_the_go_to_list_takes_you_to_the_frame_for_the_extra_key(editor):
     labels = [label for label, _ in editor.jump.options]
     assert labels == ["⚠    15 · over half turn · HumanoidRoot"] and editor.jump.layout.display is None
     assert editor.jump.value is None                                 # listing does not jump
-    editor.jump.value = 0
+    entry = editor.jump.options[0][1]
+    editor.jump.value = entry
+    assert editor.session.frame == 15 and editor.jump.value is None  # cleared: pick it again
+    editor.frame_slider.value = 3
+    editor.jump.value = entry
     assert editor.session.frame == 15
     editor.sliders["HumanoidRoot.y"].value = 135                      # the extra key: halfway
     editor.wait()
@@ -208,7 +212,8 @@ def test_export_overlay_video_is_the_interpolated_motion_drawn_on_every_frame(ed
     editor.wait()
     motion = editor.session.motion()
     for view in ("skeleton", "mesh"):
-        out = editor.export_video(tmp_path / f"overlay_{view}.mp4", view=view, progress=False)
+        out = editor.export_video(tmp_path / f"overlay_{view}.mp4", view=view, opacity=1.0,
+                                  progress=False)
         with VideoSource(out, cache_mb=0) as v:
             assert (len(v), v.size) == (40, (320, 240))
             for f in (0, 17, 30, 39):
