@@ -91,6 +91,7 @@ from pathlib import Path
 
 import numpy as np
 
+from clips import cycled_frames
 from results import machine_info as _machine_line, publish
 
 import humocap
@@ -145,7 +146,6 @@ def real_frames(count: int, size: tuple[int, int]) -> Iterator[np.ndarray]:
     """`count` RGB frames at `size`: the real clip decoded from the start again and
     again (realistic content for the JPEG and mp4v coders), or, without it, a moving
     synthetic scene."""
-    done = 0
     if not H264_CLIP.is_file():
         xx = np.arange(size[0])[None, :]
         base = np.random.default_rng(1).integers(0, 256, (size[1], size[0], 3), np.uint8)
@@ -154,17 +154,7 @@ def real_frames(count: int, size: tuple[int, int]) -> Iterator[np.ndarray]:
             shade = ((xx + 4 * k) % 256)[..., None].astype(np.uint16)
             yield ((base.astype(np.uint16) + shade) // 2).astype(np.uint8)
         return
-    while done < count:
-        cap = cv2.VideoCapture(str(H264_CLIP), cv2.CAP_FFMPEG)
-        while done < count:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            if (bgr.shape[1], bgr.shape[0]) != size:
-                bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
-            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-            done += 1
-        cap.release()
+    yield from cycled_frames(H264_CLIP, count, size)
 
 
 def make_clip(path: Path, count: int, size: tuple[int, int]) -> Path:

@@ -68,6 +68,7 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 import cv2
 import numpy as np
 
+from clips import cycled_frames
 from results import machine_info as _machine_line, publish
 
 from humocap.video import VideoSource, write_video
@@ -115,20 +116,6 @@ def remux_repeated(src: Path, dst: Path, repeats: int) -> bool:
             writer.write(packet)
     writer.release()
     return dst.is_file() and dst.stat().st_size > 0
-
-
-def cycled_frames(path: Path, count: int) -> Iterator[np.ndarray]:
-    """`count` RGB frames: `path` decoded from the start again and again."""
-    done = 0
-    while done < count:
-        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
-        while done < count:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-            done += 1
-        cap.release()
 
 
 def decode_sequentially(path: Path) -> Iterator[np.ndarray]:

@@ -65,3 +65,11 @@ def check_times(t: npt.ArrayLike, name: str = "times", *, increasing: bool = Fal
                 f"{name}: must be strictly increasing, but {name}[{i}] = {arr[i]:g} "
                 f"and {name}[{i + 1}] = {arr[i + 1]:g}")
     return arr
+
+
+def check_frame(frame: npt.ArrayLike, name: str = "frame_rgb") -> np.ndarray:
+    """An image of shape ``(H, W, 3)``, ``uint8`` (RGB, or BGR where a caller says so)."""
+    out = np.asarray(frame)
+    if out.dtype != np.uint8 or out.ndim != 3 or out.shape[2] != 3:
+        raise HumocapError(f"{name}: expected an RGB uint8 image (H, W, 3), got {out.dtype} {out.shape}")
+    return out

@@ -233,8 +233,7 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
     ----------
     video : VideoSource, str or os.PathLike
         The video (a path is opened and closed here).  Frames are read in order with
-        ``video.frame(i)``, which decodes on without seeking (they pass through its
-        cache).
+        ``video.frames()``, on a decoder of its own (the frame cache is left alone).
     step : int, default 1
         Analyse every `step`-th frame (and the last): flow is measured between frames
         ``step`` apart, so a step of 2 or 3 halves or thirds the flow cost and suits

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._validation import check_array
+from ._validation import check_array, check_frame
 from .camera import Camera
 from .errors import HumocapError
 from .skeleton import Skeleton, forward_kinematics
@@ -463,13 +463,6 @@ def _unpremultiply(rgba: np.ndarray) -> None:
 SKELETON_COLOR = (255, 200, 0)
 
 
-def _check_frame(frame_rgb: npt.ArrayLike, name: str = "frame_rgb") -> np.ndarray:
-    frame = np.asarray(frame_rgb)
-    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-        raise HumocapError(f"{name}: expected an RGB uint8 image (H, W, 3), got {frame.dtype} {frame.shape}")
-    return frame
-
-
 def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.0) -> np.ndarray:
     """Alpha-blend a rendered RGBA image over an RGB frame: a new ``(H, W, 3)`` uint8 image.
 
@@ -484,7 +477,7 @@ def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.
     opacity : float
         Extra factor on the alpha, 0..1.
     """
-    frame = _check_frame(frame_rgb)
+    frame = check_frame(frame_rgb)
     over = np.asarray(rgba)
     if over.dtype != np.uint8 or over.shape != frame.shape[:2] + (4,):
         raise HumocapError(f"rgba: expected a uint8 image of shape {frame.shape[:2] + (4,)} to match "
@@ -528,7 +521,7 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
     joint_radius : int
         Radius of the dot drawn on every joint, pixels; 0 draws none.
     """
-    out = _check_frame(frame_rgb).copy()
+    out = check_frame(frame_rgb).copy()
     pts = np.asarray(points_2d, dtype=np.float64)
     par = np.asarray(parents)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -556,7 +549,7 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
 
 def encode_jpeg(frame_rgb: npt.ArrayLike, quality: int = 90) -> bytes:
     """JPEG bytes of an RGB frame (e.g. for ``ipywidgets.Image(format="jpeg")``), quality 1..100."""
-    frame = _check_frame(frame_rgb)
+    frame = check_frame(frame_rgb)
     if isinstance(quality, bool) or not isinstance(quality, numbers.Integral) or not 1 <= quality <= 100:
         raise HumocapError(f"quality: expected a whole number 1..100, got {quality!r}")
     ok, data = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])

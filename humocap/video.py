@@ -42,6 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from humocap._validation import check_frame
 from humocap.errors import FileFormatError, HumocapError
 from humocap.io.files import atomic_replace
 
@@ -1005,11 +1006,7 @@ def _write_frames(file: Path, frames: Iterable[np.ndarray], fps: float, codec: s
     def checked() -> Iterator[np.ndarray]:
         nonlocal writer, width, height
         for n, rgb in enumerate(frames):
-            rgb = np.asarray(rgb)
-            if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-                raise HumocapError(f"{shown}: frame {n}: expected an RGB uint8 array of "
-                                   f"shape (height, width, 3), got {rgb.dtype} "
-                                   f"{rgb.shape}")
+            rgb = check_frame(rgb, f"{shown}: frame {n}")
             if writer is None:
                 height, width = rgb.shape[:2]
                 writer = cv2.VideoWriter(str(file), cv2.VideoWriter.fourcc(*codec),
@@ -1045,10 +1042,7 @@ def _check_size(size: object) -> tuple[int, int]:
 
 def resize(frame_rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """The frame scaled to ``size = (width, height)``: area averaging down, bilinear up."""
-    frame = np.asarray(frame_rgb)
-    if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-        raise HumocapError(f"frame_rgb: expected an RGB uint8 image (H, W, 3), got "
-                           f"{frame.dtype} {frame.shape}")
+    frame = check_frame(frame_rgb)
     w, h = _check_size(size)
     if (w, h) == (frame.shape[1], frame.shape[0]):
         return frame.copy()

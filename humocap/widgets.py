@@ -340,10 +340,17 @@ class PoseEditor:
         if getattr(self._local, "refilling", False) or value is None:
             return
         self.go_to(value[1])
+        with self._changing_jump():                     # clear it, so the entry can be picked again
+            self.jump.value = None
+
+    @contextlib.contextmanager
+    def _changing_jump(self):
+        """Change the "go to" list without that counting as a pick (per thread; status
+        updates come from several threads)."""
         with self._jump_lock:
-            self._local.refilling = True                # clear it, so the entry can be picked again
+            self._local.refilling = True
             try:
-                self.jump.value = None
+                yield
             finally:
                 self._local.refilling = False
 
@@ -372,10 +379,9 @@ class PoseEditor:
         bar.value, bar.bar_style, bar.layout.display = 0, "", None
         self.buttons["find_keys"].disabled = True
         self._finder_error = None
-        stop = self._closing
 
         def progress(done: int, total: int) -> None:
-            if stop.is_set():
+            if self._closing.is_set():
                 raise _Stopped
             bar.max, bar.value = max(total, 1), done
 
@@ -422,7 +428,7 @@ class PoseEditor:
     def _update_jump(self, warnings: list) -> None:
         """The "go to" list: the keys' warnings, then the video's candidate key frames.
         Each entry's value is ``(position, frame)``."""
-        with self._jump_lock:                          # status updates come from several threads
+        with self._jump_lock:
             fps = self.video.fps
             entries = []
             for w in warnings:
@@ -437,12 +443,9 @@ class PoseEditor:
                 entries.append((c.frame, label))
             options = [(label, (n, frame)) for n, (frame, label) in enumerate(entries)]
             if options != [tuple(o) for o in self.jump.options]:
-                self._local.refilling = True            # new options move the selection: no jump
-                try:
+                with self._changing_jump():             # new options move the selection: no jump
                     self.jump.options = options
                     self.jump.value = None
-                finally:
-                    self._local.refilling = False
             self.jump.layout.display = None if entries else "none"
 
     def go_to(self, frame: int) -> None:
@@ -624,12 +627,14 @@ class PoseEditor:
         pos, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
         return self._draw(scene, rgb, pos, tf, view, opacity, camera)
 
-    def _draw(self, scene, rgb, positions, transforms, view, opacity, camera) -> np.ndarray:
+    def _draw(self, scene, rgb, positions, transforms, view, opacity, camera,
+              bgr: bool = False) -> np.ndarray:
         """The model posed by forward kinematics drawn over `rgb`: the stick figure (any
-        thread) or the composited render (`scene`'s thread)."""
-        from .render import composite, draw_skeleton
+        thread; on a BGR frame if `bgr`) or the composited render (`scene`'s thread)."""
+        from .render import SKELETON_COLOR, composite, draw_skeleton
         if view == "skeleton":
-            return draw_skeleton(rgb, camera.project(positions), self.skeleton.parents)
+            return draw_skeleton(rgb, camera.project(positions), self.skeleton.parents,
+                                 color=SKELETON_COLOR[::-1] if bgr else SKELETON_COLOR)
         if scene.camera != camera:
             scene.set_camera(camera)
         scene.set_pose(transforms)
@@ -664,7 +669,6 @@ class PoseEditor:
         progress : bool
             Show a progress bar in the notebook.
         """
-        from .render import SKELETON_COLOR, draw_skeleton
         from .video import write_video
         if Path(path).resolve() == Path(self.video.path).resolve():
             raise HumocapError(f"{path}: that is the video being posed; export to another file")
@@ -684,8 +688,7 @@ class PoseEditor:
             with contextlib.closing(self.video.frames(size=camera.size, bgr=bgr)) as stream:
                 for f, image in enumerate(stream):
                     if bgr:
-                        yield draw_skeleton(image, camera.project(positions[f]), self.skeleton.parents,
-                                            color=SKELETON_COLOR[::-1])
+                        yield self._draw(None, image, positions[f], None, view, alpha, camera, bgr=True)
                     else:
                         yield self._worker.run(lambda scene, f=f, rgb=image: self._draw(
                             scene, rgb, positions[f], transforms[f], view, alpha, camera))
