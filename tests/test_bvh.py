@@ -101,6 +101,18 @@ def written_tolerance(skeleton: Skeleton, precision: int) -> float:
     return float(h * (depth.max() + 1) * (np.sqrt(3) + 3 * np.pi / 180 * lever))
 
 
+def saved_and_reloaded(tmp_path, skeleton, motion):
+    """Save with the defaults; the file must load back to the same skeleton and joint
+    positions (to the written precision).  Returns the reference reader's view of it."""
+    copy = tmp_path / "copy.bvh"
+    bvh.save(copy, skeleton, motion)
+    again, motion2 = bvh.load(copy)
+    assert again == skeleton
+    np.testing.assert_allclose(motion2.joint_positions(), motion.joint_positions(), rtol=0,
+                               atol=written_tolerance(skeleton, 6))
+    return bvh_reference.read(copy)
+
+
 def skeleton_rest(skeleton: Skeleton):
     """Rest-pose joint positions and transforms."""
     return forward_kinematics(skeleton, skeleton.offsets[0], np.tile([1.0, 0, 0, 0], (len(skeleton), 1)))
@@ -293,14 +305,8 @@ def test_each_joint_keeps_its_own_rotation_order_through_a_round_trip(tmp_path):
     q = quat_from_euler(motion_values(root)[:, 3:6], "ZXY", degrees=True)
     assert quat_angle(motion.rotations[:, 0], q).max() < 1e-12
 
-    copy = tmp_path / "copy.bvh"
-    bvh.save(copy, skeleton, motion)
-    saved = bvh_reference.read(copy)
+    saved = saved_and_reloaded(tmp_path, skeleton, motion)
     assert saved.channels == [list(j.channels) for j in root.walk()]
-    again, motion2 = bvh.load(copy)
-    assert again == skeleton
-    np.testing.assert_allclose(motion2.joint_positions(), motion.joint_positions(), rtol=0,
-                               atol=written_tolerance(skeleton, 6))
 
 
 def test_channel_orders_can_be_chosen_when_saving(tmp_path):
@@ -364,13 +370,8 @@ def test_position_channels_on_a_non_root_joint_in_any_order_are_per_frame_offset
     np.testing.assert_array_equal(skeleton.offsets[1], spine.offset)
     np.testing.assert_array_equal(motion.offsets[:, 2:], np.broadcast_to(skeleton.offsets[2:],
                                                                          motion.offsets[:, 2:].shape))
-    copy = tmp_path / "copy.bvh"
-    bvh.save(copy, skeleton, motion)
-    assert bvh_reference.read(copy).channels[1] == list(POS) + ["Zrotation", "Xrotation", "Yrotation"]
-    again, motion2 = bvh.load(copy)
-    assert again == skeleton
-    np.testing.assert_allclose(motion2.joint_positions(), motion.joint_positions(), rtol=0,
-                               atol=written_tolerance(skeleton, 6))
+    saved = saved_and_reloaded(tmp_path, skeleton, motion)
+    assert saved.channels[1] == list(POS) + ["Zrotation", "Xrotation", "Yrotation"]
 
 
 def test_root_position_channels_are_its_world_position_and_its_offset_the_rest_position(tmp_path):
