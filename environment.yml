@@ -13,6 +13,7 @@ dependencies:
   - jupyterlab>=4.2
   - ipykernel>=6.29
   - pyvista>=0.44
+  - av>=14
   - pytest>=8
   - hypothesis>=6.100
   - nbclient>=0.10

@@ -29,7 +29,7 @@ by side in one process, at 640x480 and 1280x720:
 * **drag**: a 60 Hz sweep of the slider for 1.5 s (the front end sends a value per
   mouse move), the same sweep for every editor: images shown per second, the main
   thread's time per change, and the settle time from the last change to its image.
-* **scrub to a random frame**, per clip (640x480 and 1280x720 written with mp4v by
+* **scrub to a random frame**, per clip (640x480 and 1280x720 written as MPEG-4 by
   ``write_video``, and the real long-GOP H.264 clip
   ``../shared/data/video/openpose_examples_media_video.avi``, 1280x720, 205 frames, key
   frames at 0 and 150): cold ``frame(i)`` (``cache_mb=0``) and cold ``preview(i)``
@@ -38,15 +38,17 @@ by side in one process, at 640x480 and 1280x720:
   slider -> JPEG ready) on the H.264 clip as well, in the mesh and the skeleton view,
   once ``PoseEditor`` has built its proxy: a fresh frame, and a revisited one.
 * **export** at 640x480, on a clip of 1400 frames (the reference workload; the real
-  clip's frames cycled, mp4v, a key every 18 frames):
+  clip's frames cycled, MPEG-4, a key every 18 frames):
   ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps decoding, drawing and encoding in three threads), and
   its parts measured apart: sequential decoding alone (``frames()``), the rendering alone
-  (``compose`` on frames already in the cache, no encoding), and the mp4v encoding alone
-  (``write_video`` of frames held in memory; BGR frames with ``bgr=True`` for the
-  skeleton, as its export does).  The encoding alone bounds what a pipelined export can
-  reach; the ratio export / encoding alone is reported too.
+  (``compose`` on frames already in the cache, no encoding), and the MPEG-4 encoding
+  alone (``write_video`` of frames held in memory, FFmpeg's encoder on every core through
+  PyAV; BGR frames with ``bgr=True`` for the skeleton, as its export does).  The encoding
+  alone bounds what a pipelined export can reach; the ratio export / encoding alone is
+  reported too.  Beside it, OpenCV's ``cv2.VideoWriter`` (mp4v, one thread: humocap's
+  writer before PyAV) on the same skeleton frames.
 * **memory**: a fresh child process opens a 1400-frame 1280x720 clip (the real clip's
-  frames cycled, mp4v) in a ``PoseEditor(path)`` (78 keys), renders 300 random frames
+  frames cycled, MPEG-4) in a ``PoseEditor(path)`` (78 keys), renders 300 random frames
   and 30 slider changes, waits for the end of the editor's proxy build and reports its
   peak resident memory (VmHWM in ``/proc/self/status``); once scrubbing at once (while
   the proxy builds, so early frames come from ``frame()`` and fill the exact cache) and
@@ -144,7 +146,7 @@ def abort(message: str) -> None:
 # ----------------------------------------------------------------------------- clips
 def real_frames(count: int, size: tuple[int, int]) -> Iterator[np.ndarray]:
     """`count` RGB frames at `size`: the real clip decoded from the start again and
-    again (realistic content for the JPEG and mp4v coders), or, without it, a moving
+    again (realistic content for the JPEG and MPEG-4 coders), or, without it, a moving
     synthetic scene."""
     if not H264_CLIP.is_file():
         xx = np.arange(size[0])[None, :]
@@ -155,6 +157,17 @@ def real_frames(count: int, size: tuple[int, int]) -> Iterator[np.ndarray]:
             yield ((base.astype(np.uint16) + shade) // 2).astype(np.uint8)
         return
     yield from cycled_frames(H264_CLIP, count, size)
+
+
+def opencv_mp4v(path: Path, frames_bgr: list[np.ndarray], fps: float) -> None:
+    """The baseline encoder: OpenCV's FFmpeg writer, mp4v, on the calling thread."""
+    height, width = frames_bgr[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter.fourcc(*"mp4v"), fps, (width, height))
+    if not writer.isOpened():
+        abort("OpenCV cannot open an mp4v writer")
+    for frame in frames_bgr:
+        writer.write(frame)
+    writer.release()
 
 
 def make_clip(path: Path, count: int, size: tuple[int, int]) -> Path:
@@ -542,7 +555,7 @@ class Verdicts:
 def report(res: dict) -> tuple[list[str], list[str]]:
     v = Verdicts()
     lines = [f"Workload: clips of {res['clip_frames']} frames at 640x480 and 1280x720 (the real clip's "
-             f"frames, mp4v), {res['keys']} keys each, slider `{SLIDER}` moved on a key frame "
+             f"frames, MPEG-4), {res['keys']} keys each, slider `{SLIDER}` moved on a key frame "
              f"(autosave on), JPEG quality {JPEG_QUALITY}; {res['rounds']} interleaved rounds; renderer "
              f"{res['gl']}; load average {res['load_before']} before, {res['load_after']} after.", "",
              "**Slider -> JPEG ready** (each sample from an idle editor; bare: same scene, own render "
@@ -605,12 +618,15 @@ def report(res: dict) -> tuple[list[str], list[str]]:
     for name, t in res["export"].items():
         sec = float(np.median(t))
         lines.append(f"| {name} | {n / sec:.1f} | {sec / n * 1e3:.2f} |")
-    enc = next(t for name, t in res["export"].items() if name.startswith("… mp4v encode alone, skeleton"))
+    enc = next(t for name, t in res["export"].items() if name.startswith("… MPEG-4 encode alone, skeleton"))
     exp = res["export"]["`export_video(view='skeleton')`"]
-    lines += ["", (f"Skeleton export / its mp4v encoding alone: {np.median(enc) / np.median(exp):.2f}× "
+    lines += ["", (f"Skeleton export / its MPEG-4 encoding alone: {np.median(enc) / np.median(exp):.2f}× "
                    "the frame rate (1.00× = the encoder is the only limit).")]
+    cv = next(t for name, t in res["export"].items() if name.startswith("… OpenCV's mp4v writer alone"))
+    lines += ["", (f"`write_video` (MPEG-4, PyAV) / OpenCV's mp4v writer, same skeleton frames: "
+                   f"{np.median(cv) / np.median(enc):.2f}× the frame rate.")]
 
-    lines += ["", "**Memory** (fresh process; 1280x720 mp4v clip; peak = VmHWM):", "",
+    lines += ["", "**Memory** (fresh process; 1280x720 MPEG-4 clip; peak = VmHWM):", "",
               "| session | frames | keys | after import MB | editor open MB | end MB "
               "| peak MB | at the end: anonymous / file-backed MB | proxy MiB | frame cache MiB |",
               "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -781,7 +797,7 @@ def run(args, tmp: Path) -> dict:
 
         # ------------------------------------------------------------- scrub
         print("scrub ...", flush=True)
-        scrub_clips = {f"{name} mp4v": path for name, path in clips.items()}
+        scrub_clips = {f"{name} MPEG-4": path for name, path in clips.items()}
         if H264_CLIP.is_file():
             scrub_clips["1280x720 H.264 (long GOP)"] = H264_CLIP
         scrub_c, res["scrub"] = {}, {}
@@ -924,10 +940,12 @@ def run(args, tmp: Path) -> dict:
                 lambda: deque(decoder.frames(), maxlen=0)),
             "… render alone, mesh (`compose` on cached frames)": lambda: timed(lambda: render_all("mesh")),
             "… render alone, skeleton (`compose` on cached frames)": lambda: timed(lambda: render_all("skeleton")),
-            "… mp4v encode alone, mesh frames (`write_video`)": lambda: timed(
+            "… MPEG-4 encode alone, mesh frames (`write_video`)": lambda: timed(
                 lambda: write_video(tmp / "encode-mesh.mp4", rendered["mesh"], FPS)),
-            "… mp4v encode alone, skeleton frames (`write_video(bgr=True)`)": lambda: timed(
+            "… MPEG-4 encode alone, skeleton frames (`write_video(bgr=True)`)": lambda: timed(
                 lambda: write_video(tmp / "encode-skeleton.mp4", rendered["skeleton_bgr"], FPS, bgr=True)),
+            "… OpenCV's mp4v writer alone, skeleton frames (`cv2.VideoWriter`, one thread)": lambda: timed(
+                lambda: opencv_mp4v(tmp / "opencv-skeleton.mp4", rendered["skeleton_bgr"], FPS)),
         }
         res["export_rounds"] = QUICK_EXPORT_ROUNDS if quick else EXPORT_ROUNDS
         res["export"] = interleave(export_c, res["export_rounds"], seed=6, progress="export")

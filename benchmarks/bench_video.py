@@ -32,7 +32,7 @@ must be within 30 dB PSNR of sequential decoding.
 
 Proxy builds are timed once per clip (each its own process state: the build of the long
 clip takes ~10 s).  Resident memory is measured in fresh child processes that open a
-1400-frame 1280x720 video (the real clip's frames written 7 times over with mp4v by
+1400-frame 1280x720 video (the real clip's frames written 7 times over as MPEG-4 by
 ``write_video``, and the long H.264 clip), build the proxy, fill the default frame cache
 with ``frame()`` and scrub 300 frames with ``preview()``: VmRSS and its peak VmHWM from
 ``/proc/self/status``.
@@ -246,11 +246,11 @@ def main(argv: list[str] | None = None) -> int:
             clips["long"] = long_h264
         else:
             print("OpenCV cannot remux H.264 here: no long H.264 clip")
-        mp4v = tmp / f"session_{SESSION_FRAMES}_mp4v.mp4"
-        print(f"writing {mp4v.name} ({SESSION_FRAMES} frames, mp4v) ...", flush=True)
-        write_video(mp4v, cycled_frames(CLIP, SESSION_FRAMES), 50)
+        mpeg4 = tmp / f"session_{SESSION_FRAMES}_mpeg4.mp4"
+        print(f"writing {mpeg4.name} ({SESSION_FRAMES} frames, MPEG-4) ...", flush=True)
+        write_video(mpeg4, cycled_frames(CLIP, SESSION_FRAMES), 50)
         print("resident memory in fresh processes ...", flush=True)
-        memory = {f"{SESSION_FRAMES} frames 1280x720 mp4v": measure_rss(mp4v)}
+        memory = {f"{SESSION_FRAMES} frames 1280x720 MPEG-4": measure_rss(mpeg4)}
         if "long" in clips:
             memory["1435 frames 1280x720 H.264 (long)"] = measure_rss(long_h264)
 

@@ -11,7 +11,7 @@ against.
   camera's view); the root moves so that the standing foot does not slide, and its
   height is chosen every frame so that the lowest point of the body touches the floor
   ``y = 0`` (which gives the vertical bob).
-* :func:`demo_video` — 640×360, 25 fps, 120 frames (4.8 s), mp4 (mp4v): a sky, distant
+* :func:`demo_video` — 640×360, 25 fps, 120 frames (4.8 s), mp4 (MPEG-4 Part 2): a sky, distant
   hills, a paved path on grass, a house, trees and fence posts (texture for optical
   flow), the walker's soft shadow, and a hand-held camera shake (a small, smooth
   rotation about the camera centre, so the background moves exactly as the camera
@@ -414,7 +414,7 @@ def _body_texture() -> np.ndarray:
 
 def _frames(truth: DemoTruth):
     """Yield the RGB frames of the demo clip."""
-    from .render import HumanoidScene, composite
+    from .render import HumanoidScene
 
     margin = 24
     cam0 = truth.camera
@@ -431,7 +431,7 @@ def _frames(truth: DemoTruth):
             frame = _warp(shadowed, shift @ k @ turn.T @ k_inv, cam0.size)
             scene.set_camera(cam)
             scene.set_pose(transforms[i])
-            yield composite(frame, scene.render_rgba())
+            yield scene.render_over(frame)
     finally:
         scene.close()
 
@@ -473,7 +473,7 @@ def demo_video(path: str | os.PathLike | None = None) -> Path:
     Returns
     -------
     pathlib.Path
-        The clip: 640×360, 25 fps, 120 frames (4.8 s), mp4v.  :func:`demo_truth` is the
+        The clip: 640×360, 25 fps, 120 frames (4.8 s), MPEG-4 Part 2 in .mp4.  :func:`demo_truth` is the
         motion and camera of every frame.
 
     Notes

@@ -7,7 +7,8 @@ each step:
 * :class:`HumanoidScene` — one capsule mesh per drawn segment and a small sphere per
   joint, built once; :meth:`~HumanoidScene.set_pose` only rewrites the actors' 4×4
   matrices; :meth:`~HumanoidScene.render_rgba` returns an RGBA image whose alpha is 0
-  away from the body.
+  away from the body; :meth:`~HumanoidScene.render_over` renders straight onto a frame,
+  reading back only the model's box on the screen (the posing view's hot path).
 * :func:`composite` — alpha-blend such an image on an RGB frame.
 * :func:`draw_skeleton` — a fast 2D stick figure (OpenCV lines), for scrubbing, replay
   and export without any 3D rendering; :func:`resize` and :func:`encode_jpeg` for the
@@ -23,7 +24,9 @@ Conventions:
   integer coordinates); the scene maps it onto VTK's camera exactly, so a rendered
   joint lands where :meth:`Camera.project` puts it (to a fraction of a pixel).
 * Images are ``uint8``, rows top to bottom: RGB ``(H, W, 3)`` frames, RGBA
-  ``(H, W, 4)`` renders with *straight* (not premultiplied) alpha.
+  ``(H, W, 4)`` renders with *straight* (not premultiplied) alpha.  Where a function
+  takes ``bgr=True`` the frame (and its result) is in OpenCV's BGR order instead, for a
+  pipeline that ends in OpenCV's JPEG or in ``write_video(..., bgr=True)``.
 * Colours are RGB floats in ``[0, 1]`` for the 3D scene, ``uint8`` triples for the 2D
   overlay (:func:`draw_skeleton`).
 * **Threads**: an OpenGL context belongs to the thread that created it, and VTK
@@ -418,17 +421,66 @@ class HumanoidScene:
         opacity, ready for :func:`composite`.
         """
         self._check_thread()
-        w, h = self.camera.size
+        self._render()
+        return self._read(0, 0, *self.camera.size)
+
+    def render_over(self, frame_rgb: npt.ArrayLike, opacity: float = 1.0, *,
+                    bgr: bool = False) -> np.ndarray:
+        """Render and blend the model over a frame of the camera's size: the image
+        ``composite(frame_rgb, self.render_rgba(), opacity, bgr=bgr)``, to the bit, faster.
+
+        Only the model's box on the screen (its bounds projected by the camera, with a
+        margin) is read back from OpenGL and blended; a model reaching behind the camera
+        falls back to the whole image.  The posing view's hot path.
+        """
+        self._check_thread()
+        frame = check_frame(frame_rgb)
+        if frame.shape[:2] != self.camera.size[::-1]:
+            raise HumocapError(f"frame_rgb: expected {self.camera.width}x{self.camera.height} "
+                               f"(the camera's size), got {frame.shape[1]}x{frame.shape[0]}")
+        self._render()
+        box = self._screen_box()
+        if box is None:
+            return frame.copy()                 # the model is off the screen
+        x, y, w, h = box
+        return _blend(frame, self._read(x, y, w, h), x, y, opacity, bgr)
+
+    def _render(self) -> None:
         self._renderer.ResetCameraClippingRange()
-        win = self.plotter.render_window
-        win.Render()
-        win.GetRGBACharPixelData(0, 0, w - 1, h - 1, 0, self._pixels)
+        self.plotter.render_window.Render()
+
+    def _read(self, x: int, y: int, w: int, h: int) -> np.ndarray:
+        """The rendered RGBA of the pixels ``[y:y+h, x:x+w]`` (rows from the top), straight
+        alpha with the scene's opacity."""
+        bottom = self.camera.height - y - h            # OpenGL counts rows from the bottom
+        self.plotter.render_window.GetRGBACharPixelData(x, bottom, x + w - 1, bottom + h - 1, 0,
+                                                        self._pixels)
         rgba = vtk_to_numpy(self._pixels).reshape(h, w, 4)[::-1].copy()
         if self.anti_aliasing is not None:
             _unpremultiply(rgba)
         if self.opacity < 1.0:
             rgba[..., 3] = (rgba[..., 3] * self.opacity + 0.5).astype(np.uint8)
         return rgba
+
+    def _screen_box(self) -> tuple[int, int, int, int] | None:
+        """``(x, y, w, h)`` holding every pixel the visible actors can cover (the whole
+        image if part of them is behind the camera); None if none is on the screen."""
+        W, H = self.camera.size
+        x0, x1, y0, y1, z0, z1 = self._renderer.ComputeVisiblePropBounds()
+        if not x0 <= x1:                                  # nothing visible
+            return None
+        corners = np.array(np.meshgrid([x0, x1], [y0, y1], [z0, z1])).reshape(3, -1).T
+        uv = self.camera.project(corners)
+        if np.isnan(uv).any():
+            return 0, 0, W, H
+        margin = 2                                        # rasterisation, anti-aliasing
+        left, top = np.floor(uv.min(axis=0)).astype(int) - margin
+        right, bottom = np.ceil(uv.max(axis=0)).astype(int) + margin
+        left, top = max(int(left), 0), max(int(top), 0)
+        right, bottom = min(int(right), W - 1), min(int(bottom), H - 1)
+        if left > right or top > bottom:
+            return None
+        return left, top, right - left + 1, bottom - top + 1
 
     def close(self) -> None:
         """Free the render window and its OpenGL context (idempotent)."""
@@ -463,7 +515,8 @@ def _unpremultiply(rgba: np.ndarray) -> None:
 SKELETON_COLOR = (255, 200, 0)
 
 
-def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.0) -> np.ndarray:
+def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.0, *,
+              bgr: bool = False) -> np.ndarray:
     """Alpha-blend a rendered RGBA image over an RGB frame: a new ``(H, W, 3)`` uint8 image.
 
     ``out = frame + (rgb - frame) · alpha · opacity``, with straight alpha (as
@@ -474,23 +527,34 @@ def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.
     ----------
     frame_rgb : ndarray, shape (H, W, 3), uint8
     rgba : ndarray, shape (H, W, 4), uint8
+        RGBA (as rendered) in either case.
     opacity : float
         Extra factor on the alpha, 0..1.
+    bgr : bool
+        The frame, and so the result, is in OpenCV's BGR order (for ``encode_jpeg(...,
+        bgr=True)`` or ``write_video(..., bgr=True)``, with no conversion on the way).
     """
     frame = check_frame(frame_rgb)
     over = np.asarray(rgba)
     if over.dtype != np.uint8 or over.shape != frame.shape[:2] + (4,):
         raise HumocapError(f"rgba: expected a uint8 image of shape {frame.shape[:2] + (4,)} to match "
                            f"the frame, got {over.dtype} {over.shape}")
+    return _blend(frame, over, 0, 0, opacity, bgr)
+
+
+def _blend(frame: np.ndarray, over: np.ndarray, x: int, y: int, opacity: float,
+           bgr: bool) -> np.ndarray:
+    """`composite`'s blend of an RGBA patch whose top left is pixel ``(x, y)`` of `frame`."""
     opacity = _check_opacity(opacity)
     out = frame.copy()
     alpha = cv2.extractChannel(over, 3)
-    x, y, w, h = cv2.boundingRect(alpha)          # of the non-zero alpha
+    bx, by, w, h = cv2.boundingRect(alpha)        # of the non-zero alpha
     if w == 0 or opacity == 0:
         return out
-    box = (slice(y, y + h), slice(x, x + w))
-    a = cv2.multiply(alpha[box], opacity / 255.0, dtype=cv2.CV_32F)
-    rgb = cv2.cvtColor(over[box], cv2.COLOR_RGBA2RGB)
+    patch = (slice(by, by + h), slice(bx, bx + w))
+    box = (slice(y + by, y + by + h), slice(x + bx, x + bx + w))
+    a = alpha[patch] * np.float32(opacity / 255.0)    # numpy: cv2 takes tiny arrays for scalars
+    rgb = cv2.cvtColor(over[patch], cv2.COLOR_RGBA2BGR if bgr else cv2.COLOR_RGBA2RGB)
     out[box] = cv2.blendLinear(rgb, out[box], a, 1.0 - a)   # rgb·a + frame·(1 − a), rounded
     return out
 
@@ -547,12 +611,14 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
     return out
 
 
-def encode_jpeg(frame_rgb: npt.ArrayLike, quality: int = 90) -> bytes:
-    """JPEG bytes of an RGB frame (e.g. for ``ipywidgets.Image(format="jpeg")``), quality 1..100."""
+def encode_jpeg(frame_rgb: npt.ArrayLike, quality: int = 90, *, bgr: bool = False) -> bytes:
+    """JPEG bytes of an RGB frame (e.g. for ``ipywidgets.Image(format="jpeg")``), quality
+    1..100; ``bgr=True`` takes a frame in OpenCV's BGR order, with no conversion."""
     frame = check_frame(frame_rgb)
     if isinstance(quality, bool) or not isinstance(quality, numbers.Integral) or not 1 <= quality <= 100:
         raise HumocapError(f"quality: expected a whole number 1..100, got {quality!r}")
-    ok, data = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    ok, data = cv2.imencode(".jpg", frame if bgr else cv2.cvtColor(frame, cv2.COLOR_RGB2BGR),
+                            [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
         raise HumocapError("frame_rgb: OpenCV could not encode it as JPEG")
     return data.tobytes()

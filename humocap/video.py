@@ -2,7 +2,7 @@
 
 :class:`VideoSource` reads anything OpenCV's FFmpeg backend decodes (mp4/H.264, avi,
 mov, VP9, ...) or a folder of numbered images; :func:`write_video` writes frames to an
-.mp4 (mp4v) or .avi (MJPG) file.
+.mp4 (MPEG-4 Part 2, or H.264) or .avi (Motion JPEG) file through PyAV.
 
 Two ways to get a frame: ``frame(i)`` is exact (what sequential decoding yields) and
 may cost a seek; ``preview(i)`` is for scrubbing: once the *proxy* is built (every frame
@@ -19,6 +19,7 @@ Conventions (as everywhere in humocap):
 - sizes are ``(width, height)``, in pixels.
 
 OpenCV is needed (``pip install 'humocap[video]'``); video.py, render.py and flow.py are the modules that import it.
+:func:`write_video` also needs PyAV (FFmpeg's encoders with their threads), in the same extra.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import os
 import re
 import sys
 import atexit
+import contextlib
 import copy
 import threading
 import time
@@ -37,6 +39,7 @@ import weakref
 from collections import OrderedDict, deque
 from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Iterable, Iterator
+from fractions import Fraction
 from pathlib import Path
 from typing import NamedTuple
 
@@ -59,7 +62,14 @@ IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".
 _FINGERPRINT_CHUNK = 1 << 20  # bytes hashed at each end of a video file
 # OpenCV's FFmpeg seek to frame i starts decoding at the key frame before i - 16.
 _OPENCV_SEEK_DELTA = 16
-_WRITER_CODECS = {".mp4": "mp4v", ".avi": "MJPG"}
+# write_video's codecs: name -> (FFmpeg encoder, pixel format, suffixes, bits per pixel
+# of a frame (None: the encoder's constant quality), encoder options).
+_CODECS = {
+    "mpeg4": ("mpeg4", "yuv420p", (".mp4", ".avi"), 0.33, {}),
+    "h264": ("libx264", "yuv420p", (".mp4",), None, {"preset": "ultrafast", "crf": "23"}),
+    "mjpeg": ("mjpeg", "yuvj420p", (".avi",), 1.5, {}),
+}
+_DEFAULT_CODEC = {".mp4": "mpeg4", ".avi": "mjpeg"}
 _PROGRESS_INTERVAL = 0.05  # s: on_progress is called at most 20 times a second
 _AHEAD = 8  # frames a background decoder or encoder may run ahead of its caller
 _PROXY_NICE = 10  # the proxy thread's nice increment (Linux), so interaction comes first
@@ -283,7 +293,7 @@ class VideoSource:
                     self._cache.put(i, rgb)
             return rgb
 
-    def preview(self, i: int) -> np.ndarray:
+    def preview(self, i: int, *, bgr: bool = False) -> np.ndarray:
         """Frame `i` for scrubbing: fast once the proxy is built, exact if cached.
 
         Returns, in this order of preference:
@@ -305,11 +315,14 @@ class VideoSource:
         ----------
         i : int
             0-based frame index, ``0 <= i < len(self)``.
+        bgr : bool
+            Return OpenCV's BGR channel order (a new array from the cache; the proxy's
+            JPEG decodes to it directly), for drawing that ends in OpenCV's encoders.
 
         Returns
         -------
         numpy.ndarray
-            Shape ``(height, width, 3)``, RGB, ``uint8``, read-only.
+            Shape ``(height, width, 3)``, RGB (or BGR), ``uint8``, read-only.
 
         Raises
         ------
@@ -320,25 +333,30 @@ class VideoSource:
         with self._cache_lock:
             self._check_open()
             rgb = self._cache.get(i, count_miss=False)
-        if rgb is not None:
-            return rgb
-        proxy = self._proxy
-        if proxy is not None:
-            frames = proxy.frames
+        if rgb is None:
+            proxy = self._proxy
+            frames = proxy.frames if proxy is not None else ()
             jpeg = frames[i] if i < len(frames) else None
             if jpeg is not None:
-                return self._decode_proxy(jpeg)
-        return self.frame(i)
+                return self._decode_proxy(jpeg, bgr)
+            rgb = self.frame(i)
+        if not bgr:
+            return rgb
+        image = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        image.setflags(write=False)
+        return image
 
-    def _decode_proxy(self, jpeg: np.ndarray) -> np.ndarray:
-        if _IMREAD_RGB is not None:
-            rgb = cv2.imdecode(jpeg, _IMREAD_RGB)
+    def _decode_proxy(self, jpeg: np.ndarray, bgr: bool = False) -> np.ndarray:
+        if bgr:
+            image = cv2.imdecode(jpeg, cv2.IMREAD_COLOR)
+        elif _IMREAD_RGB is not None:
+            image = cv2.imdecode(jpeg, _IMREAD_RGB)
         else:  # pragma: no cover - OpenCV < 4.11
-            rgb = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-        if (rgb.shape[1], rgb.shape[0]) != self.size:
-            rgb = cv2.resize(rgb, self.size, interpolation=cv2.INTER_LINEAR)
-        rgb.setflags(write=False)
-        return rgb
+            image = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        if (image.shape[1], image.shape[0]) != self.size:
+            image = cv2.resize(image, self.size, interpolation=cv2.INTER_LINEAR)
+        image.setflags(write=False)
+        return image
 
     def _decode(self, i: int, bgr: bool = False) -> np.ndarray:
         """Decode frame `i` (no cache); the single place where decoding happens."""
@@ -954,15 +972,17 @@ def _natural_key(name: str) -> list[str | int]:
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float, *,
-                bgr: bool = False) -> None:
+                bgr: bool = False, codec: str | None = None) -> None:
     """Write RGB frames to a video file.
+
+    Encoding runs in a background thread (FFmpeg's encoder on every core, through
+    PyAV) while the caller makes the next frames.
 
     Parameters
     ----------
     path : str or os.PathLike
-        Output file: ``.mp4`` is written with the mp4v codec, ``.avi`` with MJPG.  It is
-        replaced atomically when the last frame is written: on an error, or if the
-        process dies, an existing file is left as it was.
+        Output file, ``.mp4`` or ``.avi``.  It is replaced atomically when the last frame
+        is written: on an error, or if the process dies, an existing file is left as it was.
     frames : iterable of numpy.ndarray
         RGB ``uint8`` frames of shape ``(height, width, 3)``, all of one size.
     fps : float
@@ -970,12 +990,19 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     bgr : bool
         The frames are in OpenCV's BGR order (as ``VideoSource.frames(bgr=True)`` yields
         them), not RGB.
+    codec : {"mpeg4", "h264", "mjpeg"}, optional
+        ``"mpeg4"`` (MPEG-4 Part 2, the default for .mp4: the fastest; desktop players,
+        not browsers), ``"h264"`` (.mp4 only, even sizes only: plays in browsers and
+        JupyterLab; about half as fast) or ``"mjpeg"`` (the default for .avi: every
+        frame a JPEG, for editing software).  MPEG-4 gets 0.33 bits per pixel of a frame
+        (3 Mbit/s at 640x480, 30 fps), H.264 x264's constant quality 23 (preset
+        ultrafast), Motion JPEG 1.5 bits per pixel.
 
     Raises
     ------
     humocap.errors.HumocapError
-        For another suffix, no frames, a frame of the wrong shape, dtype or size, or if
-        OpenCV cannot open a writer for `path`.
+        For another suffix or codec, no frames, a frame of the wrong shape, dtype or size,
+        or if the file cannot be written.
 
     Examples
     --------
@@ -983,51 +1010,87 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     >>> write_video("ramp.mp4", frames, fps=25)          # doctest: +SKIP
     """
     path = Path(path)
-    codec = _WRITER_CODECS.get(path.suffix.lower())
-    if codec is None:
+    suffix = path.suffix.lower()
+    if suffix not in _DEFAULT_CODEC:
         raise HumocapError(f"{path}: cannot write {path.suffix!r} videos; use "
-                           f"{' or '.join(_WRITER_CODECS)}")
+                           f"{' or '.join(_DEFAULT_CODEC)}")
+    codec = _DEFAULT_CODEC[suffix] if codec is None else codec
+    if codec not in _CODECS or suffix not in _CODECS[codec][2]:
+        fits = [name for name, spec in _CODECS.items() if suffix in spec[2]]
+        raise HumocapError(f"codec: expected one of {fits} for a {suffix} file, got {codec!r}")
     _check_fps(fps)
     if not path.parent.is_dir():
         raise HumocapError(f"{path}: the folder {path.parent} does not exist")
     try:
+        import av
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("write_video needs PyAV: pip install 'humocap[video]'") from exc
+    try:
         with atomic_replace(path, suffix=path.suffix) as tmp:
-            _write_frames(tmp, frames, fps, codec, bgr, shown=path)
+            _write_frames(av, tmp, frames, fps, codec, bgr, shown=path)
     except OSError as exc:   # a folder we may not write to, a full disk
         raise HumocapError(f"{path}: cannot write the video: {exc.strerror or exc}") from exc
+    except av.FFmpegError as exc:
+        raise HumocapError(f"{path}: FFmpeg cannot write the video: {exc}") from exc
 
 
-def _write_frames(file: Path, frames: Iterable[np.ndarray], fps: float, codec: str,
+def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, codec: str,
                   bgr: bool, shown: Path) -> None:
     """Encode `frames` into `file`; errors name `shown`, the file the user asked for."""
-    writer = None
+    encoder, pix_fmt, _, bits_per_pixel, options = _CODECS[codec]
+    out = av.open(str(file), "w")
+    stream = None
     width = height = 0
+    planar = False          # feed I420 made here (cheap, parallel) instead of FFmpeg's swscale
 
-    def checked() -> Iterator[np.ndarray]:
-        nonlocal writer, width, height
-        for n, rgb in enumerate(frames):
-            rgb = check_frame(rgb, f"{shown}: frame {n}")
-            if writer is None:
-                height, width = rgb.shape[:2]
-                writer = cv2.VideoWriter(str(file), cv2.VideoWriter.fourcc(*codec),
-                                         float(fps), (width, height))
-                if not writer.isOpened():
-                    raise HumocapError(f"{shown}: OpenCV cannot open a {codec} video "
-                                       f"writer for {width}x{height} frames")
-            elif rgb.shape[:2] != (height, width):
-                raise HumocapError(f"{shown}: frame {n} is {rgb.shape[1]}x{rgb.shape[0]}, "
+    def checked() -> Iterator[tuple[int, np.ndarray]]:
+        nonlocal stream, width, height, planar
+        for n, image in enumerate(frames):
+            image = check_frame(image, f"{shown}: frame {n}")
+            if stream is None:
+                height, width = image.shape[:2]
+                if codec == "h264" and (width % 2 or height % 2):
+                    raise HumocapError(f"{shown}: H.264 needs an even width and height, "
+                                       f"frame 0 is {width}x{height}; use codec='mpeg4'")
+                stream = out.add_stream(encoder, rate=Fraction(fps).limit_denominator(1_000_000),
+                                        options=options)
+                stream.width, stream.height, stream.pix_fmt = width, height, pix_fmt
+                if bits_per_pixel is not None:
+                    stream.bit_rate = round(bits_per_pixel * width * height * fps)
+                    # a second's worth of slack, as OpenCV's writer gives: with FFmpeg's
+                    # default, frames of a pan after a still shot are starved of bits
+                    stream.codec_context.bit_rate_tolerance = stream.bit_rate
+                stream.codec_context.thread_count = 0           # one per core
+                if encoder != "libx264":                        # x264 threads by itself
+                    stream.codec_context.thread_type = "SLICE"
+                planar = pix_fmt == "yuv420p" and width % 2 == 0 and height % 2 == 0
+            elif image.shape[:2] != (height, width):
+                raise HumocapError(f"{shown}: frame {n} is {image.shape[1]}x{image.shape[0]}, "
                                    f"frame 0 was {width}x{height}")
-            # a copy either way: `frames` may reuse its arrays while this one is encoded
-            yield rgb.copy() if bgr else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-        if writer is None:
+            # a new array either way: `frames` may reuse its arrays while this one is encoded
+            if planar:
+                yield n, cv2.cvtColor(image, cv2.COLOR_BGR2YUV_I420 if bgr else cv2.COLOR_RGB2YUV_I420)
+            else:
+                yield n, image.copy()
+        if stream is None:
             raise HumocapError(f"{shown}: no frames to write")
+
+    def encode(item: tuple[int, np.ndarray]) -> None:
+        n, data = item
+        frame = av.VideoFrame.from_ndarray(data, format="yuv420p" if planar else
+                                           ("bgr24" if bgr else "rgb24"))
+        frame.pts = n
+        out.mux(stream.encode(frame))
 
     try:
         # Encoding (a background thread) overlaps with making the next frames (here).
-        deque(_pipelined(lambda bgr: writer.write(bgr), checked()), maxlen=0)
-    finally:
-        if writer is not None:
-            writer.release()
+        deque(_pipelined(encode, checked()), maxlen=0)
+        out.mux(stream.encode(None))                            # flush the encoder
+    except BaseException:
+        with contextlib.suppress(av.FFmpegError, OSError):      # keep the first error
+            out.close()
+        raise
+    out.close()
 
 
 def _check_size(size: object) -> tuple[int, int]:

@@ -617,45 +617,50 @@ class PoseEditor:
     def render_frame(self, scene, frame, pose, view, opacity, camera) -> bytes:
         """On the render thread: the composited frame as JPEG bytes."""
         from .render import encode_jpeg
-        return encode_jpeg(self.compose(scene, frame, pose, view, opacity, camera), self._jpeg_quality)
+        # drawn in BGR, the JPEG encoder's order: no conversion per slider move
+        image = self.compose(scene, frame, pose, view, opacity, camera, bgr=True)
+        return encode_jpeg(image, self._jpeg_quality, bgr=True)
 
-    def compose(self, scene, frame, pose, view, opacity, camera) -> np.ndarray:
-        """On the render thread: the video frame with the model (``view``) drawn on it, RGB."""
-        rgb = self._frame_rgb(frame, camera.size)
+    def compose(self, scene, frame, pose, view, opacity, camera, *, bgr: bool = False) -> np.ndarray:
+        """On the render thread: the video frame with the model (``view``) drawn on it, RGB
+        (BGR if `bgr`)."""
+        image = self._view_frame(frame, camera.size, bgr)
         if view == "video":
-            return rgb
+            return image
         pos, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
-        return self._draw(scene, rgb, pos, tf, view, opacity, camera)
+        return self._draw(scene, image, pos, tf, view, opacity, camera, bgr=bgr)
 
-    def _draw(self, scene, rgb, positions, transforms, view, opacity, camera,
+    def _draw(self, scene, image, positions, transforms, view, opacity, camera,
               bgr: bool = False) -> np.ndarray:
-        """The model posed by forward kinematics drawn over `rgb`: the stick figure (any
-        thread; on a BGR frame if `bgr`) or the composited render (`scene`'s thread)."""
-        from .render import SKELETON_COLOR, composite, draw_skeleton
+        """The model posed by forward kinematics drawn over `image` (RGB, or BGR if `bgr`):
+        the stick figure (any thread) or the composited render (`scene`'s thread)."""
+        from .render import SKELETON_COLOR, draw_skeleton
         if view == "skeleton":
-            return draw_skeleton(rgb, camera.project(positions), self.skeleton.parents,
+            return draw_skeleton(image, camera.project(positions), self.skeleton.parents,
                                  color=SKELETON_COLOR[::-1] if bgr else SKELETON_COLOR)
         if scene.camera != camera:
             scene.set_camera(camera)
         scene.set_pose(transforms)
-        return composite(rgb, scene.render_rgba(), opacity)
+        return scene.render_over(image, opacity, bgr=bgr)
 
-    def _frame_rgb(self, frame: int, size: tuple[int, int]) -> np.ndarray:
-        """The video frame at the view's size; the last one is kept (slider moves reuse it)."""
-        key = (frame, tuple(size))
+    def _view_frame(self, frame: int, size: tuple[int, int], bgr: bool) -> np.ndarray:
+        """The video frame at the view's size, RGB or BGR; the last one is kept (slider
+        moves reuse it).  Callers must not change it."""
+        key = (frame, tuple(size), bgr)
         memo = self._frame_memo
         if memo is not None and memo[0] == key:
             return memo[1]
-        rgb = self.video.preview(frame)
-        if (rgb.shape[1], rgb.shape[0]) != tuple(size):
+        image = self.video.preview(frame, bgr=bgr)
+        if (image.shape[1], image.shape[0]) != tuple(size):
             from .video import resize
-            rgb = resize(rgb, size)
-        self._frame_memo = (key, rgb)
-        return rgb
+            image = resize(image, size)
+        self._frame_memo = (key, image)
+        return image
 
     # ------------------------------------------------------------------ output
     def export_video(self, path: str | os.PathLike, *, view: str = "mesh", method: str | None = None,
-                     opacity: float | None = None, full_size: bool = True, progress: bool = True) -> Path:
+                     opacity: float | None = None, full_size: bool = True, progress: bool = True,
+                     codec: str | None = None) -> Path:
         """Write the interpolated motion over the video as a new video (mp4 or avi).
 
         Parameters
@@ -668,6 +673,8 @@ class PoseEditor:
             At the video's own size (default) or at the editor's display size.
         progress : bool
             Show a progress bar in the notebook.
+        codec : {"mpeg4", "h264", "mjpeg"}, optional
+            See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser.
         """
         from .video import write_video
         if Path(path).resolve() == Path(self.video.path).resolve():
@@ -681,22 +688,20 @@ class PoseEditor:
         positions, transforms = forward_kinematics(self.skeleton, motion.root_positions, motion.rotations)
 
         # Decoding (a thread ahead), drawing (here or on the render thread) and encoding
-        # (a thread behind) overlap; the stick figure is drawn in the codec's BGR order.
-        bgr = view == "skeleton"
-
+        # (a thread behind) overlap; frames stay in OpenCV's BGR order all the way.
         def frames():
-            with contextlib.closing(self.video.frames(size=camera.size, bgr=bgr)) as stream:
+            with contextlib.closing(self.video.frames(size=camera.size, bgr=True)) as stream:
                 for f, image in enumerate(stream):
-                    if bgr:
+                    if view == "skeleton":
                         yield self._draw(None, image, positions[f], None, view, alpha, camera, bgr=True)
                     else:
-                        yield self._worker.run(lambda scene, f=f, rgb=image: self._draw(
-                            scene, rgb, positions[f], transforms[f], view, alpha, camera))
+                        yield self._worker.run(lambda scene, f=f, image=image: self._draw(
+                            scene, image, positions[f], transforms[f], view, alpha, camera, bgr=True))
                     if bar is not None and (f % 10 == 9 or f == len(positions) - 1):
                         bar.value = f + 1
 
         with contextlib.closing(frames()) as overlay:   # on an error too: stop the decoder
-            write_video(path, overlay, self.video.fps, bgr=bgr)
+            write_video(path, overlay, self.video.fps, bgr=True, codec=codec)
         if bar is not None:
             bar.bar_style = "success"
         return Path(path)

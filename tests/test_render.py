@@ -114,6 +114,47 @@ def test_rendered_joints_land_on_their_projection(sk, name):
     assert np.median(errors) < 0.3
 
 
+RENDER_OVER_CAMERAS = dict(CAMERAS, **{
+    "inside the body (part of it behind the camera)": Camera.default(320, 240).look_at(
+        [0.0, 1.3, 0.0], [0.0, 1.3, 3.0]),
+    "looking away (nothing on the screen)": Camera.default(320, 240).look_at(
+        [0.0, 1.0, 3.0], [0.0, 1.0, 6.0]),
+})
+
+
+@pytest.mark.parametrize("name", list(RENDER_OVER_CAMERAS))
+def test_render_over_is_composite_of_render_rgba_to_the_bit(sk, name):
+    """The posing view's fast path (only the model's screen box read back and blended)
+    gives the very pixels of the full render composited, for any camera and pose."""
+    camera = RENDER_OVER_CAMERAS[name]
+    frame = np.random.default_rng(3).integers(0, 256, (camera.height, camera.width, 3), np.uint8)
+    kept = frame.copy()
+    for kwargs in ({}, {"anti_aliasing": "fxaa", "opacity": 0.7}):
+        scene = make_scene(sk, camera, **kwargs)
+        try:
+            for seed, shift in ((None, 0.0), (1, 0.0), (2, -1.4), (4, 2.5)):   # shifted: cut by an edge
+                _, transforms = pose(sk, seed)
+                transforms[:, 0, 3] += shift
+                scene.set_pose(transforms)
+                for opacity, bgr in ((1.0, False), (0.55, True)):
+                    image = frame[..., ::-1] if bgr else frame
+                    fast = scene.render_over(image, opacity, bgr=bgr)
+                    full = composite(image, scene.render_rgba(), opacity, bgr=bgr)
+                    np.testing.assert_array_equal(fast, full, err_msg=f"{name} {kwargs} seed {seed}")
+        finally:
+            scene.close()
+    np.testing.assert_array_equal(frame, kept)
+
+
+def test_render_over_reads_back_only_the_model_and_checks_the_frame(sk, scene):
+    _, transforms = pose(sk, None)
+    scene.set_pose(transforms)
+    x, y, w, h = scene._screen_box()
+    assert w * h < 0.25 * scene.camera.width * scene.camera.height     # the fast path is taken
+    with pytest.raises(HumocapError, match=r"frame_rgb: expected 320x240 \(the camera's size\), got 160x120"):
+        scene.render_over(np.zeros((120, 160, 3), np.uint8))
+
+
 def test_set_camera_resizes_and_keeps_the_transparent_background(sk, scene):
     _, transforms = pose(sk, None)
     scene.set_pose(transforms)
@@ -255,6 +296,12 @@ def test_composite_blends_inside_the_alpha_box_and_leaves_the_frame_alone(rng):
     np.testing.assert_allclose(half[10:20, 30:40], frame[10:20, 30:40] + (np.array([200, 100, 0])
                                - frame[10:20, 30:40]) * 0.5, atol=0.5 + 1e-6)
     np.testing.assert_array_equal(composite(frame, np.zeros_like(rgba)), frame)
+    for h, w in ((1, 1), (4, 1), (1, 3)):          # boxes of 1 to 4 pixels (not OpenCV scalars)
+        dot = np.zeros_like(rgba)
+        dot[5:5 + h, 7:7 + w] = [200, 100, 0, 51]
+        np.testing.assert_allclose(composite(frame, dot)[5:5 + h, 7:7 + w],
+                                   frame[5:5 + h, 7:7 + w] * 0.8 + np.array([200, 100, 0]) * 0.2,
+                                   atol=0.5 + 1e-6)
     with pytest.raises(HumocapError, match="rgba"):
         composite(frame, rgba[:, :40])
     with pytest.raises(HumocapError, match="frame_rgb"):
@@ -278,6 +325,8 @@ def test_composite_is_the_straight_alpha_formula_rounded(seed, opacity, strided)
     assert out.shape == frame.shape and out.dtype == np.uint8
     np.testing.assert_allclose(out, expected, atol=0.5 + 0.01)   # rounded (blendLinear: float32)
     np.testing.assert_array_equal(out[rgba[..., 3] == 0], frame[rgba[..., 3] == 0])
+    # the same blend on a BGR frame, for OpenCV's encoders: the same pixels, channels reversed
+    np.testing.assert_array_equal(composite(frame[..., ::-1], rgba, opacity, bgr=True), out[..., ::-1])
 
 
 def reference_frame(sk: Skeleton) -> np.ndarray:
@@ -378,6 +427,7 @@ def test_resize_and_jpeg_for_the_image_widget(rng):
     assert data[:2] == b"\xff\xd8"                              # a JPEG
     decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     assert np.abs(decoded[:, 100:].astype(int) - [250, 20, 10]).max() < 12   # RGB order kept
+    assert encode_jpeg(frame[..., ::-1], quality=95, bgr=True) == data      # BGR in: no conversion
     assert len(encode_jpeg(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), quality=20)) < len(
         encode_jpeg(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), quality=95))
     with pytest.raises(HumocapError, match="quality"):

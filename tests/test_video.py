@@ -2,7 +2,7 @@
 fingerprint) and write_video.
 
 Synthetic clips carry their frame index as a row of eight black/white 16x16 blocks (one
-bit each), big enough to survive mp4v and MJPG compression, so a test can tell which
+bit each), big enough to survive MPEG-4 and Motion JPEG compression, so a test can tell which
 frame it got.  Real footage comes from ../shared/data (see its MANIFEST.md).
 """
 
@@ -512,6 +512,8 @@ def test_proxy_of_the_real_clip_is_close_to_the_exact_frames(real_proxy):
     assert src.preview(7).shape == (720, 1280, 3) and src.preview(7).dtype == np.uint8
     assert not src.preview(7).flags.writeable
     assert np.array_equal(src.preview(7), src.preview(7)), "the same pixels every time"
+    assert np.array_equal(src.preview(7, bgr=True), src.preview(7)[..., ::-1]), "BGR: the same pixels"
+    assert not src.preview(7, bgr=True).flags.writeable
 
 
 def test_proxy_memory_fits_the_session_budget(real_proxy):
@@ -557,6 +559,7 @@ def test_preview_of_every_frame_before_during_and_after_the_build(monkeypatch, t
         for i in range(N_FRAMES):  # before: the exact frames
             assert np.array_equal(src.preview(i), reference[i])
         assert decoded == list(range(N_FRAMES))
+        assert np.array_equal(src.preview(0, bgr=True), reference[0][..., ::-1]), "BGR, exact"
 
         src.start_proxy()
         gate.allow(15)
@@ -593,11 +596,12 @@ def test_preview_is_the_exact_frame_while_cached_else_the_proxy(tmp_path):
         exact_3 = src.frame(3)
         assert not np.array_equal(exact_3, proxy_3), "JPEG is lossy"
         assert src.preview(3) is exact_3, "cached: the exact frame"
+        assert np.array_equal(src.preview(3, bgr=True), exact_3[..., ::-1]), "cached, in BGR"
         src.frame(4)
         src.frame(5)  # evicts frame 3
         assert np.array_equal(src.preview(3), proxy_3), "evicted: the proxy's again"
         assert decoded == [3, 4, 5]
-        assert src.cache_info()[:2] == (1, 3)
+        assert src.cache_info()[:2] == (2, 3)
 
 
 def test_image_folder_needs_no_proxy(tmp_path):
@@ -848,6 +852,58 @@ def test_write_video_refuses_unknown_suffix_and_unwritable_path(tmp_path):
         write_video(tmp_path / "out.mp4", frames, -1)
 
 
+def textured_frame(i: int, size: tuple[int, int]) -> np.ndarray:
+    """A smooth random texture sliding right, with a flat orange block (top left)."""
+    w, h = size
+    noise = np.random.default_rng(7).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    rgb = np.roll(cv2.GaussianBlur(noise, (0, 0), 3), 2 * i, axis=1)
+    rgb[: h // 2, : w // 2] = (230, 120, 20)
+    return rgb
+
+
+@pytest.mark.parametrize("name, codec, size, bgr", [
+    ("out.mp4", None, (160, 120), False),       # default for .mp4: MPEG-4 Part 2
+    ("out.mp4", "mpeg4", (161, 121), True),     # odd sizes: FFmpeg converts the colours
+    ("out.mp4", "h264", (160, 120), True),
+    ("out.avi", None, (160, 120), False),       # default for .avi: Motion JPEG
+    ("out.avi", "mjpeg", (161, 121), True),
+    ("out.avi", "mpeg4", (160, 120), False),
+])
+def test_every_codec_writes_what_an_independent_decoder_reads_back(tmp_path, name, codec, size, bgr):
+    frames = [textured_frame(i, size) for i in range(30)]
+    path = tmp_path / name
+    write_video(path, (f[..., ::-1] if bgr else f for f in frames), 29.97, bgr=bgr, codec=codec)
+    expected = codec or {".mp4": "mpeg4", ".avi": "mjpeg"}[path.suffix]
+    cap = REAL_CAPTURE(str(path), cv2.CAP_FFMPEG)     # OpenCV's own FFmpeg, not PyAV's
+    try:
+        fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+        assert fourcc in {"mpeg4": {"mp4v", "fmp4"}, "h264": {"avc1", "h264"},
+                          "mjpeg": {"mjpg"}}[expected]
+        assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(29.97, abs=0.01)
+        back = []
+        while (got := cap.read())[0]:
+            back.append(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB))
+    finally:
+        cap.release()
+    assert len(back) == 30 and back[0].shape == frames[0].shape
+    for written, read in zip(frames, back):
+        assert psnr(written, read) > 30
+        # no shift of colours (RGB order, video range): the flat block comes back as it went
+        np.testing.assert_allclose(read[5:size[1] // 2 - 5, 5:size[0] // 2 - 5].mean((0, 1)),
+                                   (230, 120, 20), atol=4)
+
+
+def test_write_video_refuses_a_codec_its_file_cannot_hold(tmp_path):
+    frames = [np.zeros((16, 16, 3), np.uint8)]
+    with pytest.raises(HumocapError, match=r"codec: expected one of \['mpeg4', 'mjpeg'\] for a .avi.*'h264'"):
+        write_video(tmp_path / "out.avi", frames, 25, codec="h264")
+    with pytest.raises(HumocapError, match=r"codec: .*'vp9'"):
+        write_video(tmp_path / "out.mp4", frames, 25, codec="vp9")
+    with pytest.raises(HumocapError, match=r"out\.mp4: H\.264 needs an even width and height.*17x16"):
+        write_video(tmp_path / "out.mp4", [np.zeros((16, 17, 3), np.uint8)], 25, codec="h264")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_write_video_keeps_every_frame_in_order_while_encoding_in_the_background(tmp_path):
     frames = [synthetic_frame(i) for i in range(40)]
     path = tmp_path / "out.mp4"
@@ -855,7 +911,7 @@ def test_write_video_keeps_every_frame_in_order_while_encoding_in_the_background
     with VideoSource(path, cache_mb=0) as back:
         assert len(back) == 40
         got = list(back)
-    # mp4v is lossy: each frame must be nearest to the frame written at its index
+    # MPEG-4 is lossy: each frame must be nearest to the frame written at its index
     for i, rgb in enumerate(got):
         errors = [np.abs(rgb.astype(int) - f).mean() for f in frames]
         assert int(np.argmin(errors)) == i

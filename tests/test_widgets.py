@@ -211,9 +211,9 @@ def test_export_overlay_video_is_the_interpolated_motion_drawn_on_every_frame(ed
     editor.sliders["l_elbow.x"].value = -90
     editor.wait()
     motion = editor.session.motion()
-    for view in ("skeleton", "mesh"):
-        out = editor.export_video(tmp_path / f"overlay_{view}.mp4", view=view, opacity=1.0,
-                                  progress=False)
+    for view, codec in (("skeleton", None), ("mesh", None), ("mesh", "h264")):
+        out = editor.export_video(tmp_path / f"overlay_{view}_{codec}.mp4", view=view, opacity=1.0,
+                                  progress=False, codec=codec)
         with VideoSource(out, cache_mb=0) as v:
             assert (len(v), v.size) == (40, (320, 240))
             for f in (0, 17, 30, 39):
@@ -223,7 +223,7 @@ def test_export_overlay_video_is_the_interpolated_motion_drawn_on_every_frame(ed
                 drawn = np.abs(want.astype(int) - plain).max(axis=-1) > 60   # the model's pixels
                 assert drawn.sum() > 150
                 got = v.frame(f).astype(int)
-                # mp4v is lossy, but the model's colours (not channel-swapped) are where they should be
+                # MPEG-4 is lossy, but the model's colours (not channel-swapped) are where they should be
                 assert np.abs(got - want)[drawn].mean() < 25, (view, f)
                 assert np.abs(got - plain).max(axis=-1)[drawn].mean() > 45, (view, f)
 
