@@ -255,7 +255,9 @@ class PoseSession:
         """Set the whole body's position (metres)."""
         with self._lock:
             p = self.pose
-            return self._edit(Pose(position, p.rotations, p.euler_angles(self.skeleton)), ("root",))
+            if p.euler is None:                                # an interpolated pose
+                p = Pose(p.root_position, p.rotations, p.euler_angles(self.skeleton))
+            return self._edit(p.with_root_position(position), ("root",))
 
     def reset_joint(self, joint: int | str) -> Pose:
         """Return a joint to its rest orientation (the root also to its rest position)."""
@@ -263,7 +265,7 @@ class PoseSession:
         with self._lock:
             pose = self.pose.with_joint(self.skeleton, j, np.zeros(3))
             if j == 0:
-                pose = Pose(self.skeleton.offsets[0], pose.rotations, pose.euler)
+                pose = pose.with_root_position(self.skeleton.offsets[0])
             return self._edit(pose, ("reset", j), merge=False)
 
     def set_key(self) -> None:

@@ -464,7 +464,7 @@ def _fk(parents: np.ndarray, root: np.ndarray, q: np.ndarray,
     for j in range(1, len(parents)):                      # one loop over joints; frames vectorised
         p = parents[j]
         rot[..., j, :, :] = rot[..., p, :, :] @ local[..., j, :, :]
-        pos[..., j, :] = pos[..., p, :] + np.einsum("...ab,...b->...a", rot[..., p, :, :], offsets[..., j, :])
+        pos[..., j, :] = pos[..., p, :] + (rot[..., p, :, :] @ offsets[..., j, :, None])[..., 0]
     tf = np.zeros(q.shape[:-1] + (4, 4))
     tf[..., :3, :3] = rot
     tf[..., :3, 3] = pos

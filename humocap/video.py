@@ -1038,7 +1038,8 @@ def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, code
                   bgr: bool, shown: Path) -> None:
     """Encode `frames` into `file`; errors name `shown`, the file the user asked for."""
     encoder, pix_fmt, _, bits_per_pixel, options = _CODECS[codec]
-    out = av.open(str(file), "w")
+    # .mp4: the index (moov) ahead of the frames, so that a browser plays while it loads
+    out = av.open(str(file), "w", options={"movflags": "+faststart"} if file.suffix.lower() == ".mp4" else {})
     stream = None
     width = height = 0
     planar = False          # feed I420 made here (cheap, parallel) instead of FFmpeg's swscale

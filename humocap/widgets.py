@@ -128,6 +128,7 @@ class PoseEditor:
         self.video.start_proxy(on_progress=self._on_proxy_progress)
         self.keys_path = Path(keys_path)
         self.notice = ""
+        self._camera_memo = None
         keys = self._open_keys(skeleton, camera)
         state = keys.editor or {}
         self.session = PoseSession(keys, self.keys_path, method=state.get("method", "slerp")
@@ -187,13 +188,21 @@ class PoseEditor:
     @property
     def camera(self) -> Camera:
         """The posing camera at the video's full size."""
-        if self.keys.camera:
-            return Camera.from_dict(self.keys.camera)
-        return Camera.default(*self.video.size)
+        return self._cameras()[0]
 
     @property
     def display_camera(self) -> Camera:
-        return self.camera.scaled(*self._display_size)
+        """The posing camera at the view's size."""
+        return self._cameras()[1]
+
+    def _cameras(self) -> tuple[Camera, Camera]:
+        # made again only when the key file's camera changes (not on every slider move)
+        key = (repr(self.keys.camera), self._display_size)
+        if self._camera_memo is None or self._camera_memo[0] != key:
+            full = (Camera.from_dict(self.keys.camera) if self.keys.camera
+                    else Camera.default(*self.video.size))
+            self._camera_memo = (key, (full, full.scaled(*self._display_size)))
+        return self._camera_memo[1]
 
     def _build_widgets(self, state: dict) -> None:
         sk = self.skeleton

@@ -66,6 +66,15 @@ def test_inconsistent_euler_and_quaternion_are_refused(sk):
     bad = Pose(p.rotations[0, :3] * 0, p.rotations, np.full((len(sk), 3), 0.5))
     with pytest.raises(HumocapError, match="another rotation"):
         KeyframeSet(sk, 30, 10).set(0, bad)
+    # edits of a pose keep its mismatch; edits of a pose made from its angles agree
+    for edited in (bad.with_joint(sk, "l_elbow", [0.2, 0, 0]), bad.with_root_position([0, 1, 0])):
+        with pytest.raises(HumocapError, match="another rotation"):
+            KeyframeSet(sk, 30, 10).set(0, edited)
+    good = Pose.from_euler(sk, [0, 1, 0], np.full((len(sk), 3), 0.5))
+    for edited in (good.with_joint(sk, "l_elbow", [0.2, -0.4, 1.1]), good.with_root_position([1, 1, 0])):
+        KeyframeSet(sk, 30, 10).set(0, edited)
+        again = Pose(edited.root_position, edited.rotations, edited.euler)     # checked in full
+        KeyframeSet(sk, 30, 10).set(0, again)
 
 
 def test_interpolate_every_frame_holds_outside_the_keys(sk):

@@ -886,6 +886,9 @@ def test_every_codec_writes_what_an_independent_decoder_reads_back(tmp_path, nam
     finally:
         cap.release()
     assert len(back) == 30 and back[0].shape == frames[0].shape
+    if path.suffix == ".mp4":                         # "fast start": the index before the frames
+        data = path.read_bytes()
+        assert 0 < data.find(b"moov") < data.find(b"mdat")
     for written, read in zip(frames, back):
         assert psnr(written, read) > 30
         # no shift of colours (RGB order, video range): the flat block comes back as it went
