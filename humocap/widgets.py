@@ -32,6 +32,7 @@ import os
 import threading
 import time
 import warnings
+from html import escape
 from pathlib import Path
 from typing import Callable
 
@@ -113,7 +114,9 @@ class PoseEditor:
         180° between keys lists the frame for the extra key) and, after "Suggest key
         frames" (:meth:`find_video_keys`), the video's candidate key frames.
     video_keys : list of humocap.flow.KeyCandidate or None
-        The candidates found in the video, once :meth:`find_video_keys` has run.
+        The candidates found in the video, once :meth:`find_video_keys` has run; kept in
+        the key file (the editor's state) and listed again when it is reopened on the
+        same video.
     image : ipywidgets.Image
         The composited view (JPEG).
     """
@@ -150,6 +153,7 @@ class PoseEditor:
         self._closing = threading.Event()
         self._local = threading.local()                  # per thread: refilling the "go to" list
         self._jump_lock = threading.RLock()
+        self._restore_suggestions(state.get("suggested"))
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
         from .render import HumanoidScene, RenderWorker
@@ -407,6 +411,7 @@ class PoseEditor:
                 self.video_keys = found
                 self._finder_note = f"{len(found)} suggested key frames: see “go to”"
                 bar.layout.display = "none"
+                self._remember_view()                   # saved with the session
             self.buttons["find_keys"].disabled = False
             self._update_status()
 
@@ -416,6 +421,33 @@ class PoseEditor:
             self._finder.join()
             if self._finder_error is not None:
                 raise self._finder_error
+
+    def _restore_suggestions(self, saved: object) -> None:
+        """The key-frame suggestions the session saved (:meth:`_remember_view`), if they
+        are of this video; a damaged entry is reported, not fatal (they can be found again)."""
+        if saved is None:
+            return
+        from .flow import KINDS, KeyCandidate
+        where = f"{self.keys_path}: editor.suggested"
+        if not (isinstance(saved, dict) and isinstance(saved.get("candidates"), list)):
+            self.notice += f" {where}: expected {{'fingerprint': ..., 'candidates': [...]}}; ignored."
+            return
+        if saved.get("fingerprint") != self.video.fingerprint:
+            return                                        # of another video
+        found = []
+        for i, entry in enumerate(saved["candidates"]):
+            ok = isinstance(entry, list) and len(entry) == 4
+            if ok:
+                frame, kind, reason, score = entry
+                ok = (type(frame) is int and 0 <= frame < len(self.video) and kind in KINDS
+                      and isinstance(reason, str) and type(score) in (int, float) and 0 <= score <= 1)
+            if not ok:
+                self.notice += (f" {where}.candidates[{i}]: expected [frame, kind, reason, score] with a "
+                                f"frame of this video and a kind of {', '.join(KINDS)}, got {entry!r}; "
+                                "the suggestions are ignored (“Suggest key frames” finds them again).")
+                return
+            found.append(KeyCandidate(frame, kind, reason, float(score)))
+        self.video_keys = found
 
     def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
         """Where the posed model is on every frame: ``(n_frames, 4)`` boxes ``x0, y0, x1,
@@ -555,6 +587,9 @@ class PoseEditor:
         state = {"frame": self.session.frame, "joint": self.joint_picker.value,
                  "method": self.session.method, "view": self.view_picker.value,
                  "opacity": round(float(self.opacity.value), 3)}
+        if self.video_keys is not None:        # found again on reopening only if the video changed
+            state["suggested"] = {"fingerprint": self.video.fingerprint, "candidates": [
+                [c.frame, c.kind, c.reason, round(float(c.score), 4)] for c in self.video_keys]}
         if state != self.keys.editor:
             self.keys.editor = state
             self.session.save_soon()           # reopening finds the session where it was left
@@ -587,18 +622,18 @@ class PoseEditor:
         if s.saved_at is not None:
             parts.append("autosaved " + time.strftime("%H:%M:%S", time.localtime(s.saved_at)))
         if s.autosave_error is not None:
-            parts.append(f"<span style='color:#b00'>AUTOSAVE FAILED: {s.autosave_error}</span>")
+            parts.append(f"<span style='color:#b00'>AUTOSAVE FAILED: {escape(str(s.autosave_error))}</span>")
         lines = [" · ".join(parts)]
         warnings = self.keys.check()
         for w in warnings[:8]:
-            lines.append(f"⚠ {w}")
+            lines.append(f"⚠ {escape(str(w))}")
         if len(warnings) > 8:
             lines.append(f"… and {len(warnings) - 8} more warnings")
         for note in (self.notice, self._finder_note):
             if note:
-                lines.append(f"<i>{note}</i>")
+                lines.append(f"<i>{escape(note)}</i>")    # texts from files: never markup
         if self._render_error is not None:
-            lines.append(f"<span style='color:#b00'>render failed: {self._render_error!r}</span>")
+            lines.append(f"<span style='color:#b00'>render failed: {escape(repr(self._render_error))}</span>")
         self.status.value = "<br>".join(lines)
         self.warnings = warnings
         self._update_jump(warnings)

@@ -9,6 +9,8 @@ from ../shared/data (MANIFEST.md): the OpenPose street clip, a hand-held camera.
 from __future__ import annotations
 
 import itertools
+import json
+import re
 import time
 from pathlib import Path
 
@@ -439,6 +441,43 @@ def test_the_editor_lists_the_video_key_candidates_to_jump_to(clips, tmp_path):
         assert np.all((boxes[:, :2] < pelvis) & (pelvis < boxes[:, 2:]))
     finally:
         editor.close()
+
+
+def test_suggested_key_frames_are_saved_with_the_session_and_reopened(clips, tmp_path):
+    """A search of a long video takes a while: its result is kept in the key file."""
+    from humocap.widgets import PoseEditor
+
+    path = tmp_path / "square.humocap.json"
+    editor = PoseEditor(clips["square"], path)
+    try:
+        editor.find_video_keys(wait=True)
+        found = editor.video_keys
+    finally:
+        editor.close()                                        # saves
+    doc = json.loads(path.read_text())
+    saved = doc["editor"]["suggested"]
+    assert [c[:3] for c in saved["candidates"]] == [[k.frame, k.kind, k.reason] for k in found]
+
+    def reopened(video: Path) -> tuple[list | None, str, list]:
+        again = PoseEditor(video, path)
+        try:
+            return again.video_keys, again.status.value, [label for label, _ in again.jump.options]
+        finally:
+            again.close()
+
+    keys, status, labels = reopened(clips["square"])
+    assert [k[:3] for k in keys] == [k[:3] for k in found]
+    assert [k.score for k in keys] == pytest.approx([k.score for k in found], abs=1e-4)
+    assert [label.split(" · ")[-1] for label in labels] == ["first", "motion start", "motion stop", "last"]
+    keys, status, _ = reopened(clips["pan"])                  # the file on another video: not its frames
+    assert keys is None and "another video" in status
+    doc["editor"]["suggested"]["candidates"][2] = [10**6, "<img src=x onerror=alert(1)>", "", 1]  # by hand
+    path.write_text(json.dumps(doc))
+    keys, status, _ = reopened(clips["square"])
+    assert keys is None
+    assert re.search(r"square\.humocap\.json: editor\.suggested\.candidates\[2\]: expected \[frame, kind, "
+                     r"reason, score\].*1000000", status), status
+    assert "&lt;img src=x" in status and "<img" not in status  # what a file says is text, not markup
 
 
 def test_key_picker_moves_the_editor(clips):

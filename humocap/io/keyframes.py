@@ -10,7 +10,9 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
       "video": {"path": "clip.mp4", "fingerprint": "…"} | null,
       "camera": {…} | null,
       "notes": "",
-      "editor": {"frame": 40, "joint": "l_elbow", …} | null,   # view state to reopen where left
+      "editor": {"frame": 40, "joint": "l_elbow", …,          # view state to reopen where left
+                 "suggested": {"fingerprint": "…", "candidates": [[frame, kind, reason, score], …]}}
+                | null,                                  # ("suggested": the video's key candidates)
       "conventions": {…},                       # informative, not read
       "skeleton": {"symmetric": true, "joints": [
           {"name": "HumanoidRoot", "parent": null, "offset": [x, y, z],

@@ -602,8 +602,18 @@ def html_widget(page, pattern: str):
 def dropdown(page, description: str):
     """The ``<select>`` of the ``ipywidgets.Dropdown`` whose description is exactly
     ``description`` (``div.widget-dropdown`` > ``label.widget-label`` + ``select``)."""
+    return _select_of(page, "widget-dropdown", description)
+
+
+def _select_of(page, widget_class: str, description: str):
     label = page.locator("label.widget-label", has_text=re.compile(rf"^\s*{re.escape(description)}\s*$"))
-    return output_area(page).locator(".widget-dropdown").filter(has=label).locator("select")
+    return output_area(page).locator(f".{widget_class}").filter(has=label).locator("select")
+
+
+def listbox(page, description: str):
+    """The ``<select>`` of the ``ipywidgets.Select`` whose description is exactly
+    ``description`` (``div.widget-select`` > ``label.widget-label`` + ``select``)."""
+    return _select_of(page, "widget-select", description)
 
 
 def accordion_header(page, title: str):

@@ -44,6 +44,7 @@ from .harness import (
     button,
     dropdown,
     html_widget,
+    listbox,
     image,
     keep_image_bytes,
     open_notebook,
@@ -426,6 +427,21 @@ def test_pose_editor_in_jupyterlab(pose_lab, page, keys_file_on_failure, browser
         math.degrees(keys_by_frame(d)[KEY_FRAME]["euler"]["l_elbow"][0]), final_deg - STEP_DEG, abs_tol=1e-6),
         "the edit after the reload")
     assert sorted(keys_by_frame(doc)) == [0, KEY_FRAME]
+
+    # -- 6. Suggest key frames: the search runs in a kernel thread while the page stays
+    #       live; its candidates fill the "go to" list, and picking one shows that frame
+    #       (ipywidgets shows the options' spaces as no-break spaces: \s, not " ")
+    button(page, "Suggest key frames").click()
+    go_to = listbox(page, "go to")
+    expect(go_to.locator("option", has_text=re.compile(r"◆\s+119\s·"))).to_have_count(1, timeout=2 * WAIT_S * 1000)
+    candidates = [int(m) for m in re.findall(r"◆\s+(\d+)\s·", " ".join(go_to.locator("option").all_inner_texts()))]
+    assert candidates[0] == 0 and candidates[-1] == 119 and candidates == sorted(set(candidates)), candidates
+    previous = img.get_attribute("src")
+    go_to.select_option(label=go_to.locator("option", has_text=re.compile(r"◆\s+119\s·")).inner_text())
+    wait_image_change(page, img, previous, timeout=WAIT_S)
+    expect(frame_label(page)).to_have_text(label_re(119, "interpolated"), timeout=WAIT_S * 1000)
+    assert slider_readout(slider(page, "frame")) == "119"
+    browser_metrics(f"suggest key frames: {len(candidates)} candidates {candidates}")
 
     # -- the page never asked for anything off this machine, and said nothing alarming
     assert page.humocap_log.offsite_requests == []
