@@ -21,8 +21,9 @@ by side in one process, at 640x480 and 1280x720:
 * **where the time goes**: each stage once per round on a render thread of its own
   (the video frame from ``preview`` as the editor gets it, forward kinematics,
   ``set_pose``, the GL render alone,
-  ``render_rgba``, ``composite``, ``encode_jpeg``; ``compose`` and ``render_frame``
-  as the editor calls them) and the bare ``render()`` + ``screenshot()`` in its thread.
+  ``render_rgba`` and ``composite`` of the whole image, ``render_over`` (the view's path:
+  only the model's box read back and blended), ``encode_jpeg``; ``compose`` and
+  ``render_frame`` as the editor calls them, in BGR) and the bare ``render()`` + ``screenshot()`` in its thread.
 * **diagnostic, autosave off**: the same editor with its session's autosave thread
   detached (``session._autosaver``, private: a what-if, not a supported mode), to show
   what the background JSON write on every slider change costs the render.
@@ -412,6 +413,8 @@ def stage_contenders(posing: Posing, worker: RenderWorker) -> dict[str, Callable
     worker.run(lambda scene: (scene.set_camera(camera), scene.set_pose(tf)))
     rgba = worker.run(lambda scene: scene.render_rgba())
     out = composite(rgb, rgba, opacity)
+    bgr = np.ascontiguousarray(rgb[..., ::-1])
+    out_bgr = np.ascontiguousarray(out[..., ::-1])
 
     def on_worker(fn):
         return lambda: worker.run(lambda scene: timed(lambda: fn(scene)))
@@ -422,11 +425,13 @@ def stage_contenders(posing: Posing, worker: RenderWorker) -> dict[str, Callable
         "forward_kinematics": on_worker(lambda s: forward_kinematics(sk, pose.root_position, pose.rotations)),
         "set_pose (31 actor matrices)": on_worker(lambda s: s.set_pose(tf)),
         "GL render alone (`Render()`, no read back)": on_worker(lambda s: s.plotter.render_window.Render()),
-        "render_rgba (render + read back + flip)": on_worker(lambda s: s.render_rgba()),
-        "composite": on_worker(lambda s: composite(rgb, rgba, opacity)),
-        "encode_jpeg (q 85)": on_worker(lambda s: encode_jpeg(out, JPEG_QUALITY)),
-        "compose (frame + FK + render + composite)":
-            on_worker(lambda s: ed.compose(s, frame, pose, "mesh", opacity, camera)),
+        "render_rgba (render + read back + flip, the whole image)": on_worker(lambda s: s.render_rgba()),
+        "composite (of the whole image)": on_worker(lambda s: composite(rgb, rgba, opacity)),
+        "render_over, BGR (render + read back + blend of the model's box: the view's path)":
+            on_worker(lambda s: s.render_over(bgr, opacity, bgr=True)),
+        "encode_jpeg (q 85), BGR": on_worker(lambda s: encode_jpeg(out_bgr, JPEG_QUALITY, bgr=True)),
+        "compose, BGR (frame + FK + render_over)":
+            on_worker(lambda s: ed.compose(s, frame, pose, "mesh", opacity, camera, bgr=True)),
         "render_frame (compose + JPEG)":
             on_worker(lambda s: ed.render_frame(s, frame, pose, "mesh", opacity, camera)),
         "keys.check() (status line, after the image)": on_worker(lambda s: ed.keys.check()),

@@ -137,6 +137,25 @@ class KeyCandidate(NamedTuple):
     reason: str
     score: float
 
+    def to_json(self) -> list:
+        """``[frame, kind, reason, score]``: how a key file keeps it (score to 1e-4)."""
+        return [int(self.frame), self.kind, self.reason, round(float(self.score), 4)]
+
+    @classmethod
+    def from_json(cls, entry: object, n_frames: int) -> KeyCandidate:
+        """The candidate :meth:`to_json` gave, of a video of `n_frames` frames.
+
+        Raises ValueError, saying what was expected, for anything else."""
+        ok = isinstance(entry, list) and len(entry) == 4
+        if ok:
+            frame, kind, reason, score = entry
+            ok = (type(frame) is int and 0 <= frame < n_frames and kind in KINDS
+                  and isinstance(reason, str) and type(score) in (int, float) and 0 <= score <= 1)
+        if not ok:
+            raise ValueError(f"expected [frame, kind, reason, score] with a frame 0..{n_frames - 1}, "
+                             f"a kind of {', '.join(KINDS)} and a score 0..1, got {entry!r}")
+        return cls(frame, kind, reason, float(score))
+
 
 @dataclass(frozen=True, eq=False)
 class MotionProfile:

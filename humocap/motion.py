@@ -67,15 +67,18 @@ class Pose:
     def rest(cls, skeleton: Skeleton) -> "Pose":
         """The rest pose: root at its rest position, every rotation the identity."""
         n = len(skeleton)
-        return cls._agreeing(skeleton.offsets[0], np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3)))
+        return cls(skeleton.offsets[0], np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+                   np.zeros((n, 3)))._agreeing(skeleton)
 
-    @classmethod
-    def _agreeing(cls, root_position, rotations, euler) -> Pose:
-        """A pose whose Euler angles describe its rotations by construction: recording it
-        as a key skips the check (a slider move makes one; the check costs more than it)."""
-        pose = cls(root_position, rotations, euler)
-        object.__setattr__(pose, "_agrees", True)
-        return pose
+    def _agreeing(self, skeleton: Skeleton) -> Pose:
+        """This pose, marked as one whose Euler angles describe its rotations in
+        `skeleton`'s Euler orders (by construction, or checked): recording it as a key of
+        that skeleton skips the check (a slider move makes one; the check costs more)."""
+        object.__setattr__(self, "_agrees", tuple(skeleton.euler_orders))
+        return self
+
+    def _agrees_with(self, skeleton: Skeleton) -> bool:
+        return self.__dict__.get("_agrees") == tuple(skeleton.euler_orders)
 
     @classmethod
     def from_euler(cls, skeleton: Skeleton, root_position: npt.ArrayLike, euler: npt.ArrayLike,
@@ -86,7 +89,7 @@ class Pose:
             raise HumocapError(f"euler: expected shape ({len(skeleton)}, 3), got {e.shape}")
         if degrees:
             e = np.radians(e)
-        return cls._agreeing(root_position, _quats_from_euler(skeleton, e), e)
+        return cls(root_position, _quats_from_euler(skeleton, e), e)._agreeing(skeleton)
 
     def with_joint(self, skeleton: Skeleton, joint: int | str, euler: npt.ArrayLike,
                    degrees: bool = False) -> "Pose":
@@ -99,19 +102,17 @@ class Pose:
         eul[j] = e3
         q = self.rotations.copy()
         q[j] = quat_from_euler(e3, skeleton.euler_orders[j])
-        if self.euler is None or self._euler_agrees:       # decomposed, or known to agree
-            return Pose._agreeing(self.root_position, q, eul)
-        return Pose(self.root_position, q, eul)
+        pose = Pose(self.root_position, q, eul)
+        if self.euler is None or self._agrees_with(skeleton):   # decomposed, or known to agree
+            pose._agreeing(skeleton)
+        return pose
 
     def with_root_position(self, position: npt.ArrayLike) -> Pose:
         """A copy with the whole body moved to `position` (metres)."""
-        if self._euler_agrees:
-            return Pose._agreeing(position, self.rotations, self.euler)
-        return Pose(position, self.rotations, self.euler)
-
-    @property
-    def _euler_agrees(self) -> bool:
-        return self.__dict__.get("_agrees", False)
+        pose = Pose(position, self.rotations, self.euler)
+        if "_agrees" in self.__dict__:
+            object.__setattr__(pose, "_agrees", self.__dict__["_agrees"])
+        return pose
 
     def euler_angles(self, skeleton: Skeleton) -> np.ndarray:
         """Euler angles (J, 3), radians: the entered ones if kept, else decomposed."""
@@ -283,13 +284,14 @@ class KeyframeSet:
         if pose.rotations.shape[0] != len(self.skeleton):
             raise HumocapError(f"pose: has {pose.rotations.shape[0]} joints, the skeleton has "
                                f"{len(self.skeleton)}")
-        if pose.euler is not None and not pose._euler_agrees:
+        if pose.euler is not None and not pose._agrees_with(self.skeleton):
             off = _angle(_quats_from_euler(self.skeleton, pose.euler), pose.rotations)
             if np.any(off > 1e-6):
                 j = int(np.argmax(off))
                 raise HumocapError(
                     f"pose: the Euler angles of {self.skeleton.joint_names[j]} describe another rotation "
                     f"than its quaternion ({np.degrees(off[j]):.3g}° apart)")
+            pose._agreeing(self.skeleton)          # checked once: its edits need no check
         self._keys[frame] = pose
 
     def remove(self, frame: int) -> Pose:

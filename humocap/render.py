@@ -438,6 +438,7 @@ class HumanoidScene:
         if frame.shape[:2] != self.camera.size[::-1]:
             raise HumocapError(f"frame_rgb: expected {self.camera.width}x{self.camera.height} "
                                f"(the camera's size), got {frame.shape[1]}x{frame.shape[0]}")
+        _check_opacity(opacity)
         self._render()
         box = self._screen_box()
         if box is None:
@@ -471,7 +472,7 @@ class HumanoidScene:
             return None
         corners = np.array(np.meshgrid([x0, x1], [y0, y1], [z0, z1])).reshape(3, -1).T
         uv = self.camera.project(corners)
-        if np.isnan(uv).any():
+        if not np.isfinite(uv).all():                     # behind the camera, or at it
             return 0, 0, W, H
         margin = 2                                        # rasterisation, anti-aliasing
         left, top = np.floor(uv.min(axis=0)).astype(int) - margin

@@ -14,8 +14,9 @@ Conventions (as everywhere in humocap):
 - a frame is a 0-based integer index; its time is ``index / fps`` seconds;
 - frame ``i`` is the ``i``-th frame that sequential decoding of the file yields, whatever
   the container's header says about counts or timestamps;
-- frames are RGB ``uint8`` arrays of shape ``(height, width, 3)``; OpenCV's BGR exists
-  only inside this module;
+- frames are RGB ``uint8`` arrays of shape ``(height, width, 3)``; OpenCV's BGR order
+  only where a caller asks for it with ``bgr=True`` (a pipeline from the decoder to an
+  OpenCV or FFmpeg encoder, with no conversion on the way);
 - sizes are ``(width, height)``, in pixels.
 
 OpenCV is needed (``pip install 'humocap[video]'``); video.py, render.py and flow.py are the modules that import it.
@@ -1010,14 +1011,7 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     >>> write_video("ramp.mp4", frames, fps=25)          # doctest: +SKIP
     """
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in _DEFAULT_CODEC:
-        raise HumocapError(f"{path}: cannot write {path.suffix!r} videos; use "
-                           f"{' or '.join(_DEFAULT_CODEC)}")
-    codec = _DEFAULT_CODEC[suffix] if codec is None else codec
-    if codec not in _CODECS or suffix not in _CODECS[codec][2]:
-        fits = [name for name, spec in _CODECS.items() if suffix in spec[2]]
-        raise HumocapError(f"codec: expected one of {fits} for a {suffix} file, got {codec!r}")
+    codec = _output_codec(path, codec)
     _check_fps(fps)
     if not path.parent.is_dir():
         raise HumocapError(f"{path}: the folder {path.parent} does not exist")
@@ -1032,6 +1026,29 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
         raise HumocapError(f"{path}: cannot write the video: {exc.strerror or exc}") from exc
     except av.FFmpegError as exc:
         raise HumocapError(f"{path}: FFmpeg cannot write the video: {exc}") from exc
+
+
+def _output_codec(path: Path, codec: str | None, size: tuple[int, int] | None = None) -> str:
+    """The codec `write_video` uses for `path` (the suffix's default if None); refuses a
+    codec the file cannot hold, or (given the frames' ``(width, height)``) cannot encode."""
+    suffix = path.suffix.lower()
+    if suffix not in _DEFAULT_CODEC:
+        raise HumocapError(f"{path}: cannot write {path.suffix!r} videos; use "
+                           f"{' or '.join(_DEFAULT_CODEC)}")
+    codec = _DEFAULT_CODEC[suffix] if codec is None else codec
+    if not isinstance(codec, str) or codec not in _CODECS or suffix not in _CODECS[codec][2]:
+        fits = [name for name, spec in _CODECS.items() if suffix in spec[2]]
+        raise HumocapError(f"{path}: codec: expected one of {fits} for a {suffix} file, got {codec!r}")
+    if size is not None and codec == "h264" and (size[0] % 2 or size[1] % 2):
+        raise HumocapError(f"{path}: H.264 needs an even width and height, the frames are "
+                           f"{size[0]}x{size[1]}; use codec='mpeg4'")
+    return codec
+
+
+def _time_base(fps: float) -> Fraction:
+    """``1 / fps`` as a fraction with a denominator of at most 65535 (MPEG-4's limit), exact
+    for the usual rates (25, 30000/1001, 60000/1001...)."""
+    return (1 / Fraction(fps)).limit_denominator(65535)
 
 
 def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, codec: str,
@@ -1050,11 +1067,12 @@ def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, code
             image = check_frame(image, f"{shown}: frame {n}")
             if stream is None:
                 height, width = image.shape[:2]
-                if codec == "h264" and (width % 2 or height % 2):
-                    raise HumocapError(f"{shown}: H.264 needs an even width and height, "
-                                       f"frame 0 is {width}x{height}; use codec='mpeg4'")
-                stream = out.add_stream(encoder, rate=Fraction(fps).limit_denominator(1_000_000),
-                                        options=options)
+                _output_codec(shown, codec, (width, height))
+                try:
+                    stream = out.add_stream(encoder, rate=1 / _time_base(fps), options=options)
+                except ValueError as exc:                   # av.codec.codec.UnknownCodecError
+                    raise HumocapError(f"{shown}: this FFmpeg (PyAV's) has no {encoder} encoder; "
+                                       "use codec='mpeg4'") from exc
                 stream.width, stream.height, stream.pix_fmt = width, height, pix_fmt
                 if bits_per_pixel is not None:
                     stream.bit_rate = round(bits_per_pixel * width * height * fps)

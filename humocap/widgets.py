@@ -153,6 +153,7 @@ class PoseEditor:
         self._closing = threading.Event()
         self._local = threading.local()                  # per thread: refilling the "go to" list
         self._jump_lock = threading.RLock()
+        self._view_lock = threading.Lock()
         self._restore_suggestions(state.get("suggested"))
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
@@ -427,7 +428,7 @@ class PoseEditor:
         are of this video; a damaged entry is reported, not fatal (they can be found again)."""
         if saved is None:
             return
-        from .flow import KINDS, KeyCandidate
+        from .flow import KeyCandidate
         where = f"{self.keys_path}: editor.suggested"
         if not (isinstance(saved, dict) and isinstance(saved.get("candidates"), list)):
             self.notice += f" {where}: expected {{'fingerprint': ..., 'candidates': [...]}}; ignored."
@@ -436,17 +437,12 @@ class PoseEditor:
             return                                        # of another video
         found = []
         for i, entry in enumerate(saved["candidates"]):
-            ok = isinstance(entry, list) and len(entry) == 4
-            if ok:
-                frame, kind, reason, score = entry
-                ok = (type(frame) is int and 0 <= frame < len(self.video) and kind in KINDS
-                      and isinstance(reason, str) and type(score) in (int, float) and 0 <= score <= 1)
-            if not ok:
-                self.notice += (f" {where}.candidates[{i}]: expected [frame, kind, reason, score] with a "
-                                f"frame of this video and a kind of {', '.join(KINDS)}, got {entry!r}; "
-                                "the suggestions are ignored (“Suggest key frames” finds them again).")
+            try:
+                found.append(KeyCandidate.from_json(entry, len(self.video)))
+            except ValueError as exc:
+                self.notice += (f" {where}.candidates[{i}]: {exc}; the suggestions are ignored "
+                                "(“Suggest key frames” finds them again).")
                 return
-            found.append(KeyCandidate(frame, kind, reason, float(score)))
         self.video_keys = found
 
     def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
@@ -584,15 +580,16 @@ class PoseEditor:
     def _remember_view(self) -> None:
         if self._playing:
             return
-        state = {"frame": self.session.frame, "joint": self.joint_picker.value,
-                 "method": self.session.method, "view": self.view_picker.value,
-                 "opacity": round(float(self.opacity.value), 3)}
-        if self.video_keys is not None:        # found again on reopening only if the video changed
-            state["suggested"] = {"fingerprint": self.video.fingerprint, "candidates": [
-                [c.frame, c.kind, c.reason, round(float(c.score), 4)] for c in self.video_keys]}
-        if state != self.keys.editor:
-            self.keys.editor = state
-            self.session.save_soon()           # reopening finds the session where it was left
+        with self._view_lock:                  # the UI's thread and a key-frame search's
+            state = {"frame": self.session.frame, "joint": self.joint_picker.value,
+                     "method": self.session.method, "view": self.view_picker.value,
+                     "opacity": round(float(self.opacity.value), 3)}
+            if self.video_keys is not None:    # found again on reopening only if the video changed
+                state["suggested"] = {"fingerprint": self.video.fingerprint,
+                                      "candidates": [c.to_json() for c in self.video_keys]}
+            if state != self.keys.editor:
+                self.keys.editor = state
+                self.session.save_soon()       # reopening finds the session where it was left
 
     # ------------------------------------------------------------------ drawing
     def _refresh(self, status: bool = True) -> None:
@@ -718,15 +715,17 @@ class PoseEditor:
         progress : bool
             Show a progress bar in the notebook.
         codec : {"mpeg4", "h264", "mjpeg"}, optional
-            See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser.
+            See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser (even
+            frame sizes only).
         """
-        from .video import write_video
+        from .video import _output_codec, write_video
         if Path(path).resolve() == Path(self.video.path).resolve():
             raise HumocapError(f"{path}: that is the video being posed; export to another file")
         if view not in ("mesh", "skeleton"):
             raise HumocapError(f"view: expected 'mesh' or 'skeleton', got {view!r}")
-        motion = self.session.motion(method)
         camera = self.camera if full_size else self.display_camera
+        _output_codec(Path(path), codec, camera.size)   # before the work: codec, suffix, size
+        motion = self.session.motion(method)
         alpha = float(self.opacity.value if opacity is None else opacity)
         bar = self._progress_bar(len(self.video), f"export {Path(path).name}") if progress else None
         positions, transforms = forward_kinematics(self.skeleton, motion.root_positions, motion.rotations)

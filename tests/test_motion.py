@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -75,6 +77,11 @@ def test_inconsistent_euler_and_quaternion_are_refused(sk):
         KeyframeSet(sk, 30, 10).set(0, edited)
         again = Pose(edited.root_position, edited.rotations, edited.euler)     # checked in full
         KeyframeSet(sk, 30, 10).set(0, again)
+    # angles agree in the Euler orders of a skeleton: not in those of another one
+    other = dataclasses.replace(sk, euler_orders=("ZYX",) * len(sk))
+    for pose in (good, good.with_joint(sk, "l_elbow", [0.2, 0, 0]), good.with_root_position([0, 1, 0])):
+        with pytest.raises(HumocapError, match="another rotation"):
+            KeyframeSet(other, 30, 10).set(0, pose)
 
 
 def test_interpolate_every_frame_holds_outside_the_keys(sk):

@@ -129,7 +129,7 @@ def test_render_over_is_composite_of_render_rgba_to_the_bit(sk, name):
     camera = RENDER_OVER_CAMERAS[name]
     frame = np.random.default_rng(3).integers(0, 256, (camera.height, camera.width, 3), np.uint8)
     kept = frame.copy()
-    for kwargs in ({}, {"anti_aliasing": "fxaa", "opacity": 0.7}):
+    for kwargs in ({}, {"anti_aliasing": "fxaa", "opacity": 0.7}, {"anti_aliasing": "msaa"}):
         scene = make_scene(sk, camera, **kwargs)
         try:
             for seed, shift in ((None, 0.0), (1, 0.0), (2, -1.4), (4, 2.5)):   # shifted: cut by an edge
@@ -153,6 +153,13 @@ def test_render_over_reads_back_only_the_model_and_checks_the_frame(sk, scene):
     assert w * h < 0.25 * scene.camera.width * scene.camera.height     # the fast path is taken
     with pytest.raises(HumocapError, match=r"frame_rgb: expected 320x240 \(the camera's size\), got 160x120"):
         scene.render_over(np.zeros((120, 160, 3), np.uint8))
+    transforms[:, 0, 3] += 5.0                                         # in front, off the image
+    scene.set_pose(transforms)
+    assert scene._screen_box() is None
+    frame = np.full((240, 320, 3), 7, np.uint8)
+    assert np.array_equal(scene.render_over(frame), frame)
+    with pytest.raises(HumocapError, match="opacity"):                 # refused all the same
+        scene.render_over(frame, opacity=2.0)
 
 
 def test_set_camera_resizes_and_keeps_the_transparent_background(sk, scene):

@@ -896,12 +896,22 @@ def test_every_codec_writes_what_an_independent_decoder_reads_back(tmp_path, nam
                                    (230, 120, 20), atol=4)
 
 
+@pytest.mark.parametrize("fps", [29.87654, 12.345678, 30000 / 1001, 0.5])
+def test_write_video_takes_any_frame_rate_a_video_can_have(tmp_path, fps):
+    """Rates measured from timestamps are not round; MPEG-4 time bases stop at 1/65535."""
+    path = tmp_path / "out.mp4"
+    write_video(path, [synthetic_frame(i) for i in range(6)], fps)
+    with VideoSource(path, cache_mb=0) as back:
+        assert len(back) == 6 and back.fps == pytest.approx(fps, rel=1e-4)
+
+
 def test_write_video_refuses_a_codec_its_file_cannot_hold(tmp_path):
     frames = [np.zeros((16, 16, 3), np.uint8)]
-    with pytest.raises(HumocapError, match=r"codec: expected one of \['mpeg4', 'mjpeg'\] for a .avi.*'h264'"):
+    with pytest.raises(HumocapError, match=r"out\.avi: codec: expected one of \['mpeg4', 'mjpeg'\] for a .avi.*'h264'"):
         write_video(tmp_path / "out.avi", frames, 25, codec="h264")
-    with pytest.raises(HumocapError, match=r"codec: .*'vp9'"):
-        write_video(tmp_path / "out.mp4", frames, 25, codec="vp9")
+    for wrong in ("vp9", ["mpeg4"]):
+        with pytest.raises(HumocapError, match=r"out\.mp4: codec: .*(vp9|\['mpeg4'\])"):
+            write_video(tmp_path / "out.mp4", frames, 25, codec=wrong)
     with pytest.raises(HumocapError, match=r"out\.mp4: H\.264 needs an even width and height.*17x16"):
         write_video(tmp_path / "out.mp4", [np.zeros((16, 17, 3), np.uint8)], 25, codec="h264")
     assert list(tmp_path.iterdir()) == []

@@ -10,6 +10,7 @@ import pytest
 
 from humocap import KeyframeSet
 from humocap.rotations import quat_angle
+from humocap.errors import HumocapError
 from humocap.video import VideoSource, write_video
 from humocap.widgets import PoseEditor
 
@@ -260,3 +261,9 @@ def test_export_refuses_to_overwrite_the_video(editor):
     with pytest.raises(HumocapError, match="the video being posed"):
         editor.export_video(editor.video.path, progress=False)
     assert editor.video.path.read_bytes() == before
+
+
+def test_export_refuses_a_codec_before_any_work(editor, tmp_path):
+    with pytest.raises(HumocapError, match=r"overlay\.avi: codec: expected one of .* got 'h264'"):
+        editor.export_video(tmp_path / "overlay.avi", codec="h264")     # progress bar: not shown
+    assert list(tmp_path.glob("*overlay*")) == []
