@@ -40,7 +40,8 @@ by side in one process, at 640x480 and 1280x720:
   once ``PoseEditor`` has built its proxy: a fresh frame, and a revisited one.
 * **export** at 640x480, on a clip of 1400 frames (the reference workload; the real
   clip's frames cycled, MPEG-4, a key every 18 frames):
-  ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps decoding, drawing and encoding in three threads), and
+  ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps decoding, drawing and encoding in three threads),
+  the skeleton export with ``codec="h264"`` too (for browsers: its cost, no target), and
   its parts measured apart: sequential decoding alone (``frames()``), the rendering alone
   (``compose`` on frames already in the cache, no encoding), and the MPEG-4 encoding
   alone (``write_video`` of frames held in memory, FFmpeg's encoder on every core through
@@ -926,9 +927,9 @@ def run(args, tmp: Path) -> dict:
                    for f in range(n)]
             rendered.setdefault(view, out)
 
-        def export(view):
-            path = tmp / f"export-{view}.mp4"
-            full.editor.export_video(path, view=view, progress=False)
+        def export(view, codec=None):
+            path = tmp / f"export-{view}-{codec}.mp4"
+            full.editor.export_video(path, view=view, progress=False, codec=codec)
             return path
 
         for view in ("mesh", "skeleton"):  # outside timing: check it holds every frame
@@ -941,6 +942,8 @@ def run(args, tmp: Path) -> dict:
         export_c = {
             "`export_video(view='mesh')`": lambda: timed(lambda: export("mesh")),
             "`export_video(view='skeleton')`": lambda: timed(lambda: export("skeleton")),
+            "`export_video(view='skeleton', codec='h264')` (plays in browsers; no target)":
+                lambda: timed(lambda: export("skeleton", "h264")),
             "… decode alone (`frames()`, sequential, read ahead)": lambda: timed(
                 lambda: deque(decoder.frames(), maxlen=0)),
             "… render alone, mesh (`compose` on cached frames)": lambda: timed(lambda: render_all("mesh")),

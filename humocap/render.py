@@ -427,11 +427,13 @@ class HumanoidScene:
     def render_over(self, frame_rgb: npt.ArrayLike, opacity: float = 1.0, *,
                     bgr: bool = False) -> np.ndarray:
         """Render and blend the model over a frame of the camera's size: the image
-        ``composite(frame_rgb, self.render_rgba(), opacity, bgr=bgr)``, to the bit, faster.
+        ``composite(frame_rgb, self.render_rgba(), opacity, bgr=bgr)``, to the bit.
 
         Only the model's box on the screen (its bounds projected by the camera, with a
-        margin) is read back from OpenGL and blended; a model reaching behind the camera
-        falls back to the whole image.  The posing view's hot path.
+        margin) is read back from OpenGL and blended, not the whole image (about 0.5 ms
+        less at 1280x720, no measurable gain at 640x480: see benchmarks/RESULTS.md); a
+        model reaching behind the camera falls back to the whole image.  The posing
+        view's hot path.
         """
         self._check_thread()
         frame = check_frame(frame_rgb)

@@ -1079,6 +1079,11 @@ def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, code
                     # a second's worth of slack, as OpenCV's writer gives: with FFmpeg's
                     # default, frames of a pan after a still shot are starved of bits
                     stream.codec_context.bit_rate_tolerance = stream.bit_rate
+                # BT.601 colours (what OpenCV's and FFmpeg's RGB -> YUV conversions use),
+                # said in an .mp4 file: players would take BT.709 for HD otherwise
+                cc = stream.codec_context
+                cc.colorspace = cc.color_primaries = cc.color_trc = 6      # SMPTE 170M
+                cc.color_range = 2 if pix_fmt == "yuvj420p" else 1        # full (JPEG) or video
                 stream.codec_context.thread_count = 0           # one per core
                 if encoder != "libx264":                        # x264 threads by itself
                     stream.codec_context.thread_type = "SLICE"

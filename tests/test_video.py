@@ -889,6 +889,13 @@ def test_every_codec_writes_what_an_independent_decoder_reads_back(tmp_path, nam
     if path.suffix == ".mp4":                         # "fast start": the index before the frames
         data = path.read_bytes()
         assert 0 < data.find(b"moov") < data.find(b"mdat")
+    import av
+    with av.open(str(path)) as container:             # BT.601 colours, said in the file where it can
+        meta = container.streams.video[0].codec_context
+        if path.suffix == ".mp4":
+            assert (meta.colorspace, meta.color_range) == (6, 1)       # SMPTE 170M, video range
+        elif expected == "mjpeg":
+            assert (meta.colorspace, meta.color_range) == (5, 2)       # JPEG's own: BT.601, full
     for written, read in zip(frames, back):
         assert psnr(written, read) > 30
         # no shift of colours (RGB order, video range): the flat block comes back as it went
