@@ -183,6 +183,28 @@ def _marker_radii(skeleton: Skeleton) -> np.ndarray:
     return np.minimum(r, 0.045 * skeleton.height)
 
 
+def _check_transforms(transforms: npt.ArrayLike, n: int) -> np.ndarray:
+    tf = np.asarray(transforms, dtype=np.float64)
+    if tf.shape != (n, 4, 4) or not np.all(np.isfinite(tf)):
+        raise HumocapError(f"transforms: expected finite joint transforms of shape ({n}, 4, 4), got {tf.shape}")
+    return tf
+
+
+#: The body's surface, in the posing render and in the 3D view alike.
+_SHADING = {"interpolation": "gouraud", "specular": 0.15, "specular_power": 20.0}
+
+
+def _body_meshes(skeleton: Skeleton) -> tuple[tuple[int, ...], list[pv.PolyData], list[pv.PolyData]]:
+    """The joints with a drawn segment, their capsules (in the joint's frame) and one
+    sphere per joint centre: the humanoid of :class:`HumanoidScene` and
+    :func:`interactive_view`."""
+    joints = tuple(int(j) for j in np.flatnonzero(skeleton.segment_radii > 0))
+    capsules = [_capsule(skeleton.segment_starts[j], skeleton.segment_ends[j], float(skeleton.segment_radii[j]))
+                for j in joints]
+    spheres = [pv.Sphere(radius=float(r), theta_resolution=16, phi_resolution=10) for r in _marker_radii(skeleton)]
+    return joints, capsules, spheres
+
+
 # ----------------------------------------------------------------------------- scene
 class HumanoidScene:
     """An off-screen PyVista scene of a skeleton's segments, posed by 4×4 matrices.
@@ -278,12 +300,9 @@ class HumanoidScene:
         self._renderer.SetUseFXAA(anti_aliasing == "fxaa")
         self._pixels = vtkUnsignedCharArray()
         self._matrices = [vtkMatrix4x4() for _ in range(len(skeleton))]
-        self.segment_joints = tuple(int(j) for j in np.flatnonzero(skeleton.segment_radii > 0))
-        self.segment_actors = [self._add(_capsule(skeleton.segment_starts[j], skeleton.segment_ends[j],
-                                                  float(skeleton.segment_radii[j])), j)
-                               for j in self.segment_joints]
-        self.marker_actors = [self._add(pv.Sphere(radius=float(r), theta_resolution=16, phi_resolution=10), j)
-                              for j, r in enumerate(_marker_radii(skeleton))]
+        self.segment_joints, capsules, spheres = _body_meshes(skeleton)
+        self.segment_actors = [self._add(mesh, j) for j, mesh in zip(self.segment_joints, capsules)]
+        self.marker_actors = [self._add(mesh, j) for j, mesh in enumerate(spheres)]
         self._texture = None
         self._marker_colors = None     # None: follow the segment colours
         self.opacity = 1.0
@@ -293,9 +312,8 @@ class HumanoidScene:
         self.set_pose(forward_kinematics(skeleton, skeleton.offsets[0], rest)[1])
 
     def _add(self, mesh: pv.PolyData, joint: int) -> pv.Actor:
-        actor = self.plotter.add_mesh(mesh, scalars=None, show_scalar_bar=False, interpolation="gouraud",
-                                      reset_camera=False, specular=0.15, specular_power=20.0,
-                                      render=False)
+        actor = self.plotter.add_mesh(mesh, scalars=None, show_scalar_bar=False, reset_camera=False,
+                                      render=False, **_SHADING)
         actor.SetUserMatrix(self._matrices[joint])
         return actor
 
@@ -316,12 +334,8 @@ class HumanoidScene:
         world).  Only the actors' existing matrices are rewritten; no mesh is rebuilt.
         """
         self._check_thread()
-        n = len(self.skeleton)
-        tf = np.asarray(transforms, dtype=np.float64)
-        if tf.shape != (n, 4, 4) or not np.all(np.isfinite(tf)):
-            raise HumocapError(f"transforms: expected finite joint transforms of shape ({n}, 4, 4), "
-                               f"got {tf.shape}")
-        for matrix, t in zip(self._matrices, tf.reshape(n, 16).tolist()):
+        tf = _check_transforms(transforms, len(self.skeleton))
+        for matrix, t in zip(self._matrices, tf.reshape(-1, 16).tolist()):
             matrix.DeepCopy(t)
 
     def set_camera(self, camera: Camera) -> None:
@@ -1045,13 +1059,6 @@ export default { render };
 """
 
 
-def _check_transforms(transforms: npt.ArrayLike, n: int) -> np.ndarray:
-    tf = np.asarray(transforms, dtype=np.float64)
-    if tf.shape != (n, 4, 4) or not np.all(np.isfinite(tf)):
-        raise HumocapError(f"transforms: expected finite joint transforms of shape ({n}, 4, 4), got {tf.shape}")
-    return tf
-
-
 def _view3d_size(size: tuple[int, int] | None, camera: Camera | None) -> tuple[int, int]:
     if size is None:
         if camera is None:
@@ -1369,13 +1376,10 @@ def interactive_view(skeleton: Skeleton, transforms: npt.ArrayLike, *, camera: C
                 actor.SetUserMatrix(matrices[joint])
             return actor
 
-        shading = {"interpolation": "gouraud", "specular": 0.15, "specular_power": 20.0}
-        joints = tuple(int(j) for j in np.flatnonzero(skeleton.segment_radii > 0))
-        segments = [add(_capsule(skeleton.segment_starts[j], skeleton.segment_ends[j],
-                                 float(skeleton.segment_radii[j])), colors[j], j, **shading) for j in joints]
-        markers = [add(pv.Sphere(radius=float(r), theta_resolution=16, phi_resolution=10),
-                       colors[j] * _MARKER_SHADE, j, **shading)
-                   for j, r in enumerate(_marker_radii(skeleton))] if joint_markers else []
+        joints, capsules, spheres = _body_meshes(skeleton)
+        segments = [add(mesh, colors[j], j, **_SHADING) for j, mesh in zip(joints, capsules)]
+        markers = [add(mesh, colors[j] * _MARKER_SHADE, j, **_SHADING)
+                   for j, mesh in enumerate(spheres)] if joint_markers else []
         grounds = []
         if ground:
             floor, grid = _ground_meshes(tf, skeleton.height)

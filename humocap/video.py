@@ -1074,19 +1074,19 @@ def _write_frames(av, file: Path, frames: Iterable[np.ndarray], fps: float, code
                     raise HumocapError(f"{shown}: this FFmpeg (PyAV's) has no {encoder} encoder; "
                                        "use codec='mpeg4'") from exc
                 stream.width, stream.height, stream.pix_fmt = width, height, pix_fmt
+                cc = stream.codec_context
                 if bits_per_pixel is not None:
                     stream.bit_rate = round(bits_per_pixel * width * height * fps)
                     # a second's worth of slack, as OpenCV's writer gives: with FFmpeg's
                     # default, frames of a pan after a still shot are starved of bits
-                    stream.codec_context.bit_rate_tolerance = stream.bit_rate
+                    cc.bit_rate_tolerance = stream.bit_rate
                 # BT.601 colours (what OpenCV's and FFmpeg's RGB -> YUV conversions use),
                 # said in an .mp4 file: players would take BT.709 for HD otherwise
-                cc = stream.codec_context
                 cc.colorspace = cc.color_primaries = cc.color_trc = 6      # SMPTE 170M
                 cc.color_range = 2 if pix_fmt == "yuvj420p" else 1        # full (JPEG) or video
-                stream.codec_context.thread_count = 0           # one per core
+                cc.thread_count = 0                             # one per core
                 if encoder != "libx264":                        # x264 threads by itself
-                    stream.codec_context.thread_type = "SLICE"
+                    cc.thread_type = "SLICE"
                 planar = pix_fmt == "yuv420p" and width % 2 == 0 and height % 2 == 0
             elif image.shape[:2] != (height, width):
                 raise HumocapError(f"{shown}: frame {n} is {image.shape[1]}x{image.shape[0]}, "

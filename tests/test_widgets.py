@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from humocap import KeyframeSet
-from humocap.rotations import quat_angle
 from humocap.errors import HumocapError
+from humocap.rotations import quat_angle
 from humocap.video import VideoSource, write_video
 from humocap.widgets import PoseEditor
 
@@ -257,7 +257,6 @@ def test_view_state_is_saved_without_a_key_change(editor):
 
 def test_export_refuses_to_overwrite_the_video(editor):
     before = editor.video.path.read_bytes()
-    from humocap import HumocapError
     with pytest.raises(HumocapError, match="the video being posed"):
         editor.export_video(editor.video.path, progress=False)
     assert editor.video.path.read_bytes() == before
