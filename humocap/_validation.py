@@ -52,6 +52,14 @@ def check_quat(q: npt.ArrayLike, name: str = "q") -> np.ndarray:
     return arr
 
 
+def check_positive(value: object, name: str, what: str = "number") -> float:
+    """``value`` as a float if it is a finite real number > 0 (not a bool, not a string)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or value <= 0:
+        raise HumocapError(f"{name}: expected a positive {what}, got {value!r}")
+    return float(value)
+
+
 def check_times(t: npt.ArrayLike, name: str = "times", *, increasing: bool = False) -> np.ndarray:
     """Return a 1-D float64 array of times; with ``increasing``, strictly increasing."""
     arr = check_array(t, name)

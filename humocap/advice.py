@@ -20,16 +20,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import HumocapError
-from .interpolation import METHODS, Method, interpolate_rotations
+from . import _quat
+from ._validation import check_positive
+from .errors import GimbalLockWarning, HumocapError
+from .interpolation import Method, check_method, interpolate_rotations
 from .motion import Motion, interpolate_positions
-from .rotations import (
-    _angle,
-    _from_rotvec,
-    _rotvec,
-    euler_from_quat_per_joint,
-    make_continuous,
-)
+from .rotations import euler_from_quat_per_joint, make_continuous
 
 __all__ = ["rebuild", "rotation_errors", "suggest_keys", "uniform_keys"]
 
@@ -57,12 +53,11 @@ def rebuild(motion: Motion, keys: Sequence[int], method: Method = "slerp") -> Mo
     which key frames do not carry, are kept from ``motion``.
     """
     keys = _check_keys(keys, len(motion))
-    if method not in METHODS:
-        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    method = check_method(method)
     kt = keys.astype(float)
     t = np.arange(len(motion), dtype=float)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)       # gimbal lock of an Euler decomposition
+        warnings.simplefilter("ignore", GimbalLockWarning)   # of an Euler decomposition
         rot = interpolate_rotations(kt, motion.rotations[keys], t, method,
                                     order=list(motion.skeleton.euler_orders), extrapolate="hold")
     root = interpolate_positions(kt, motion.root_positions[keys], t, cubic=method == "spline")
@@ -73,7 +68,7 @@ def _rebuild_rotations(motion: Motion, keys, method: str, joints: np.ndarray) ->
     """Rotations (F, len(joints), 4) of :func:`rebuild` for some joints only."""
     keys = np.asarray(keys)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("ignore", GimbalLockWarning)
         return interpolate_rotations(keys.astype(float), motion.rotations[keys][:, joints],
                                      np.arange(len(motion), dtype=float), method,
                                      order=[motion.skeleton.euler_orders[j] for j in joints],
@@ -86,7 +81,7 @@ def rotation_errors(a: Motion | np.ndarray, b: Motion | np.ndarray) -> np.ndarra
     qb = b.rotations if isinstance(b, Motion) else np.asarray(b, float)
     if qa.shape != qb.shape:
         raise HumocapError(f"motions differ in shape: {qa.shape} and {qb.shape}")
-    return _angle(qa, qb)
+    return _quat.angle(qa, qb)
 
 
 def _check_keys(keys, n_frames: int) -> np.ndarray:
@@ -129,7 +124,7 @@ def _active_joints(q: np.ndarray, joints: np.ndarray, method: str, eps: float) -
     c = qj.mean(axis=0)
     norm = np.linalg.norm(c, axis=-1, keepdims=True)
     c = np.divide(c, norm, out=np.tile([1.0, 0.0, 0.0, 0.0], (len(joints), 1)), where=norm > 1e-9)
-    spread = _angle(qj, c[None]).max(axis=0)
+    spread = _quat.angle(qj, c[None]).max(axis=0)
     free = eps / 2 if method in ("slerp", "nlerp") else 1e-12
     moving = joints[spread > free]
     return moving if moving.size else joints[:1]
@@ -156,11 +151,11 @@ class _SegmentTester:
         self.root = motion.root_positions
         self.max_position = max_position
         if method == "axis_angle":
-            self.v = _rotvec(self.q)
+            self.v = _quat.rotvec(self.q)
         elif method == "euler":
             orders = [motion.skeleton.euler_orders[j] for j in joints]
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
+                warnings.simplefilter("ignore", GimbalLockWarning)
                 self.e = euler_from_quat_per_joint(self.q, orders)         # (F, J, 3)
             self.groups = [(["XYZ".index(c) for c in o], np.array([i for i, x in enumerate(orders) if x == o]))
                            for o in dict.fromkeys(orders)]
@@ -216,7 +211,7 @@ class _SegmentTester:
                 val = ((1 - uu) * g_at + uu * g_tb) / norm
         elif self.method == "axis_angle":
             v = (1 - uu[..., None]) * self.v[a][seg] + uu[..., None] * self.v[b][seg]
-            val = np.einsum("ejc,ejc->ej", _from_rotvec(v), qt)
+            val = np.einsum("ejc,ejc->ej", _quat.from_rotvec(v), qt)
         else:                                                        # euler, unwrapped step a -> b
             step = self.e[b] - self.e[a]
             step -= 2 * np.pi * np.round(step / (2 * np.pi))
@@ -302,7 +297,7 @@ def _violations(motion: Motion, keys: list[int], method: str, joints: np.ndarray
                 max_position: float | None) -> np.ndarray:
     """Per frame, the error as a fraction of the bound (rotation or position, the worse)."""
     rot = _rebuild_rotations(motion, keys, method, joints)
-    ratio = _angle(rot, motion.rotations[:, joints]).max(axis=1) / eps
+    ratio = _quat.angle(rot, motion.rotations[:, joints]).max(axis=1) / eps
     if max_position is not None:
         kt = np.asarray(keys, dtype=float)
         root = interpolate_positions(kt, motion.root_positions[np.asarray(keys)],
@@ -400,13 +395,10 @@ def suggest_keys(motion: Motion, max_error_deg: float, method: Method = "slerp",
     """
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")
-    if method not in METHODS:
-        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    if isinstance(max_error_deg, bool) or not np.isfinite(max_error_deg) or max_error_deg <= 0:
-        raise HumocapError(f"max_error_deg: expected a positive angle in degrees, got {max_error_deg!r}")
-    if max_position_m is not None and (isinstance(max_position_m, bool) or not np.isfinite(max_position_m)
-                                       or max_position_m <= 0):
-        raise HumocapError(f"max_position_m: expected a positive distance in metres, got {max_position_m!r}")
+    method = check_method(method)
+    max_error_deg = check_positive(max_error_deg, "max_error_deg", "angle in degrees")
+    if max_position_m is not None:
+        max_position_m = check_positive(max_position_m, "max_position_m", "distance in metres")
     n = len(motion)
     if max_gap is None:
         max_gap = max(n - 1, 1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["HumocapError", "FileFormatError"]
+__all__ = ["HumocapError", "FileFormatError", "GimbalLockWarning"]
 
 
 class HumocapError(ValueError):
@@ -44,3 +44,10 @@ class FileFormatError(HumocapError):
         if field is not None:
             where += f", field {field!r}"
         super().__init__(f"{where}: {message}")
+
+
+class GimbalLockWarning(UserWarning):
+    """An Euler decomposition at gimbal lock: the first and third axes line up, so only
+    their combined angle is defined (the third angle is then set to zero).  Catch it by
+    category (``warnings.catch_warnings`` / ``pytest.warns(GimbalLockWarning)``), never by
+    its text."""

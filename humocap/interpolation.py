@@ -42,60 +42,41 @@ import numpy.typing as npt
 
 from ._validation import check_array, check_quat, check_times
 from .errors import HumocapError
-from .rotations import (_angle, _conjugate, _from_rotvec, _multiply, _rotvec, euler_from_quat_per_joint,
-                        make_continuous, quat_from_euler_per_joint)
+from . import _quat
+from .rotations import euler_from_quat_per_joint, make_continuous, quat_from_euler_per_joint
 
-__all__ = ["METHODS", "slerp", "nlerp", "interpolate_rotations", "angular_speed", "path_length"]
+__all__ = ["METHODS", "check_method", "slerp", "nlerp", "interpolate_rotations", "angular_speed", "path_length"]
 
 METHODS = ("euler", "axis_angle", "nlerp", "slerp", "spline")
 
 Method = Literal["euler", "axis_angle", "nlerp", "slerp", "spline"]
 
 
-# ----------------------------------------------------------------------------- two-key rules
-def _shortest(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """``q1`` or ``-q1``, whichever is within 90° of ``q0`` in R^4."""
-    return np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -q1, q1)
+def check_method(method: object, name: str = "method", *, allowed: tuple[str, ...] = METHODS) -> Method:
+    """``method`` if it is one of ``allowed`` (default :data:`METHODS`), else a clear error.
 
-
-def _slerp_basis(q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Angle θ (...) from q0 to q1 in R^4 and the unit quaternion (..., 4) ⟂ q0 towards q1.
-
-    With ``q1 = cos θ · q0 + sin θ · p``, equation 3 of the method,
-    ``sin((1-t)θ)/sin θ · q0 + sin(tθ)/sin θ · q1``, is the same as ``cos(tθ) q0 + sin(tθ) p``:
-    no division by sin θ, so it is exact at θ = 0 and unit without renormalising.
+    >>> check_method("slerp")
+    'slerp'
+    >>> check_method("lerp")
+    Traceback (most recent call last):
+    ...
+    humocap.errors.HumocapError: method: expected one of euler, axis_angle, nlerp, slerp, spline, got 'lerp'
     """
-    d = np.sum(q0 * q1, axis=-1, keepdims=True)
-    p = q1 - d * q0
-    s = np.linalg.norm(p, axis=-1, keepdims=True)
-    theta = np.arctan2(s, d)[..., 0]          # accurate near 0, unlike arccos(d)
-    return theta, np.divide(p, s, out=np.zeros_like(p), where=s > 0)
+    if not isinstance(method, str) or method not in allowed:
+        raise HumocapError(f"{name}: expected one of {', '.join(allowed)}, got {method!r}")
+    return method  # type: ignore[return-value]
 
 
-def _slerp_eval(q0: np.ndarray, theta: np.ndarray, p: np.ndarray, t: np.ndarray) -> np.ndarray:
-    a = t * theta
-    return np.cos(a)[..., None] * q0 + np.sin(a)[..., None] * p
-
-
-def _slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Slerp of unit quaternions (signs as given); ``t`` shape (...)."""
-    theta, p = _slerp_basis(q0, q1)
-    return _slerp_eval(q0, theta, p, t)
-
-
-def _nlerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
-    out = (1 - t)[..., None] * q0 + t[..., None] * q1
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
-
-
+# ----------------------------------------------------------------------------- two-key rules
 def _two_key(rule, q0, q1, t, shortest_path: bool) -> np.ndarray:
     q0 = check_quat(q0, "q0")
     q1 = check_quat(q1, "q1")
     t = check_array(t, "t")
     if shortest_path:
-        q1 = _shortest(q0, q1)
-    elif rule is _slerp and np.any(np.sum(q0 * q1, axis=-1) < -1 + 1e-12):
-        raise HumocapError("q0, q1: opposite quaternions (a 360° turn) have no unique slerp path")
+        q1 = _quat.shortest(q0, q1)
+    elif np.any(np.sum(q0 * q1, axis=-1) < -1 + 1e-12):
+        raise HumocapError("q0, q1: opposite quaternions (a 360° turn) have no unique "
+                           f"{'slerp' if rule is _quat.slerp else 'nlerp'} path")
     shape = np.broadcast_shapes(q0.shape[:-1], q1.shape[:-1], t.shape)
     return rule(np.broadcast_to(q0, shape + (4,)), np.broadcast_to(q1, shape + (4,)),
                 np.broadcast_to(t, shape))
@@ -128,7 +109,7 @@ def slerp(q0: npt.ArrayLike, q1: npt.ArrayLike, t: npt.ArrayLike, *,
     >>> round(float(np.degrees(quat_angle(q))), 9)
     22.5
     """
-    return _two_key(_slerp, q0, q1, t, shortest_path)
+    return _two_key(_quat.slerp, q0, q1, t, shortest_path)
 
 
 def nlerp(q0: npt.ArrayLike, q1: npt.ArrayLike, t: npt.ArrayLike, *,
@@ -138,7 +119,7 @@ def nlerp(q0: npt.ArrayLike, q1: npt.ArrayLike, t: npt.ArrayLike, *,
     Same arguments as :func:`slerp`.  The path is slerp's great circle, traversed with
     uneven speed: for a 90° pair, t = 1/4, 1/2, 3/4 give 21.598°, 45°, 68.402°.
     """
-    return _two_key(_nlerp, q0, q1, t, shortest_path)
+    return _two_key(_quat.nlerp, q0, q1, t, shortest_path)
 
 
 # ----------------------------------------------------------------------------- many keys
@@ -183,7 +164,7 @@ def _spline_tangents(key_times: np.ndarray, q: np.ndarray) -> np.ndarray:
     h = np.diff(key_times).reshape((-1,) + (1,) * (q.ndim - 1))
     # mean angular velocity over each segment, in the frame of either end (the axis of a
     # relative rotation is the same vector in both frames)
-    v = _rotvec(_multiply(_conjugate(q[:-1]), q[1:])) / h
+    v = _quat.rotvec(_quat.multiply(_quat.conjugate(q[:-1]), q[1:])) / h
     if len(v) == 1:
         return np.concatenate([v, v], axis=0)
     inner = (h[1:] * v[:-1] + h[:-1] * v[1:]) / (h[:-1] + h[1:])
@@ -205,15 +186,15 @@ def _spline(key_times: np.ndarray, q: np.ndarray, seg: np.ndarray, u: np.ndarray
     h = np.diff(key_times).reshape((-1,) + (1,) * (q.ndim - 1))
     r1 = w[:-1] * (h / 3)           # rotation vectors (= 2 log) of the three factors
     r3 = w[1:] * (h / 3)
-    a = _multiply(q[:-1], _from_rotvec(r1))
-    b = _multiply(q[1:], _from_rotvec(-r3))
-    r2 = _rotvec(_multiply(_conjugate(a), b))
+    a = _quat.multiply(q[:-1], _quat.from_rotvec(r1))
+    b = _quat.multiply(q[1:], _quat.from_rotvec(-r3))
+    r2 = _quat.rotvec(_quat.multiply(_quat.conjugate(a), b))
     uu = u[..., None]
     out = q[:-1][seg]
     for r, beta in ((r1, 1 - (1 - uu) ** 3), (r2, uu * uu * (3 - 2 * uu)), (r3, uu ** 3)):
         axis, angle = _axis_and_angle(r)                 # once per segment
         half = angle[seg] * beta / 2                     # exp(β r) = (cos(β|r|/2), sin(β|r|/2) r̂)
-        out = _multiply(out, np.concatenate([np.cos(half), np.sin(half) * axis[seg]], axis=-1))
+        out = _quat.multiply(out, np.concatenate([np.cos(half), np.sin(half) * axis[seg]], axis=-1))
     return out
 
 
@@ -267,8 +248,7 @@ def interpolate_rotations(key_times: npt.ArrayLike, key_quats: npt.ArrayLike,
                            f"{len(key_times)} key times, got {q.shape}")
     if len(key_times) == 0:
         raise HumocapError("key_times: at least one key is needed")
-    if method not in METHODS:
-        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    method = check_method(method)
     seg, u, times = _segments(key_times, times, extrapolate)
     if len(key_times) == 1:
         return np.broadcast_to(q[0], (len(times),) + q.shape[1:]).copy()
@@ -288,15 +268,15 @@ def interpolate_rotations(key_times: npt.ArrayLike, key_quats: npt.ArrayLike,
         e = (1 - w) * angles[seg] + w * angles[seg + 1]
         return quat_from_euler_per_joint(e, orders).reshape((len(times),) + q.shape[1:])
     if method == "axis_angle":
-        v = _rotvec(q)
-        return _from_rotvec((1 - u[..., None]) * v[seg] + u[..., None] * v[seg + 1])
+        v = _quat.rotvec(q)
+        return _quat.from_rotvec((1 - u[..., None]) * v[seg] + u[..., None] * v[seg + 1])
     # quaternion methods: put every key on the hemisphere of the previous one (shortest path)
     q = make_continuous(q, axis=0)
     if method == "nlerp":
-        return _nlerp(q[seg], q[seg + 1], u)
+        return _quat.nlerp(q[seg], q[seg + 1], u)
     if method == "slerp":
-        theta, p = _slerp_basis(q[:-1], q[1:])          # once per segment, not per frame
-        return _slerp_eval(q[:-1][seg], theta[seg], p[seg], u)
+        theta, p = _quat.slerp_basis(q[:-1], q[1:])          # once per segment, not per frame
+        return _quat.slerp_eval(q[:-1][seg], theta[seg], p[seg], u)
     return _spline(key_times, q, seg, u)
 
 
@@ -322,7 +302,7 @@ def angular_speed(quats: npt.ArrayLike, dt: float = 1.0) -> np.ndarray:
         raise HumocapError(f"quats: expected a sequence (T, ..., 4), got shape {q.shape}")
     if not np.isfinite(dt) or dt <= 0:
         raise HumocapError(f"dt: expected a positive time step, got {dt!r}")
-    return _angle(q[:-1], q[1:]) / dt
+    return _quat.angle(q[:-1], q[1:]) / dt
 
 
 def path_length(quats: npt.ArrayLike) -> np.ndarray:
@@ -332,3 +312,7 @@ def path_length(quats: npt.ArrayLike) -> np.ndarray:
     nlerp, longer for Euler and axis-angle lerp when the keys differ about several axes.
     """
     return np.sum(angular_speed(quats, 1.0), axis=0)
+
+
+# TEMPORARY (removed when the modules being split are swept): old private names
+_shortest, _slerp = _quat.shortest, _quat.slerp

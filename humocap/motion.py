@@ -9,18 +9,25 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 
 import numpy as np
 import numpy.typing as npt
 
-from ._validation import check_array, check_quat
+from ._validation import check_array, check_quat, check_times
 from .errors import HumocapError
-from .interpolation import METHODS, Method, _angle, interpolate_rotations
-from .rotations import euler_from_quat_per_joint, quat_from_euler, quat_from_euler_per_joint
+from . import _quat
+from .interpolation import Method, check_method, interpolate_rotations
+from .rotations import euler_from_quat_per_joint, quat_from_euler_per_joint
 from .skeleton import Skeleton, forward_kinematics
 
-__all__ = ["Pose", "Motion", "KeyframeSet", "KeyWarning"]
+__all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES"]
+
+#: The most frames a key-frame set (and so an interpolated motion) may have: 1,000,000
+#: frames is 11 hours at 25 fps, and its interpolated rotations for the 16-joint humanoid
+#: take 0.5 GB (F × J × 4 float64), its forward kinematics 2 GB.  A file asking for more
+#: is refused before anything is allocated.
+MAX_FRAMES = 1_000_000
 
 # Two keys whose rotation differs by more than this (and at most 180°) are "near 180°":
 # a small change of either flips which way slerp turns.
@@ -38,15 +45,22 @@ class Pose:
     rotations : array_like, shape (J, 4)
         Local rotations (w, x, y, z); index 0 is the whole body's orientation.
     euler : array_like, shape (J, 3), optional
-        The Euler angles (radians, each joint's own order) the user entered; kept so that
-        sliders reopen where they were left (angles beyond ±180° or on the other branch
-        of a decomposition are not recoverable from quaternions).  Must describe the
-        same rotations.
+        The Euler angles (radians) the user entered; kept so that sliders reopen where
+        they were left (angles beyond ±180° or on the other branch of a decomposition are
+        not recoverable from quaternions).  Must describe the same rotations.
+    euler_orders : sequence of str, optional
+        The Euler order of each joint that ``euler`` is in (a skeleton's
+        ``euler_orders``).  Given with ``euler``, the constructor checks once that the
+        angles describe ``rotations`` (to 1e-6 rad); :meth:`from_euler`,
+        :meth:`with_joint` and :meth:`rest` agree by construction and skip the check.
+        Without it, ``euler`` is unverified until :meth:`KeyframeSet.set` checks it
+        against the skeleton's orders.
     """
 
     root_position: np.ndarray
     rotations: np.ndarray
     euler: np.ndarray | None = None
+    euler_orders: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         root = check_array(self.root_position, "root_position", 3)
@@ -62,23 +76,36 @@ class Pose:
             if e.shape != q.shape[:-1] + (3,):
                 raise HumocapError(f"euler: expected shape {q.shape[:-1] + (3,)}, got {e.shape}")
             object.__setattr__(self, "euler", _frozen(e))
+        if self.euler_orders is not None:
+            if self.euler is None:
+                raise HumocapError("euler_orders: given without euler angles")
+            orders = tuple(self.euler_orders)
+            if len(orders) != len(q):
+                raise HumocapError(f"euler_orders: expected {len(q)} orders (one per joint), got {len(orders)}")
+            object.__setattr__(self, "euler_orders", orders)
+            off = _euler_mismatch(orders, self.euler, q)
+            if off is not None:
+                raise HumocapError(
+                    f"euler: the angles of joint {off[0]} describe another rotation than its "
+                    f"quaternion ({off[1]:.3g}° apart)")
+
+    @classmethod
+    def _checked(cls, root: np.ndarray, q: np.ndarray, euler: np.ndarray | None,
+                 orders: tuple[str, ...] | None) -> Pose:
+        """A pose from arrays already validated and known to agree: the slider hot path."""
+        pose = object.__new__(cls)
+        object.__setattr__(pose, "root_position", root)
+        object.__setattr__(pose, "rotations", q)
+        object.__setattr__(pose, "euler", euler)
+        object.__setattr__(pose, "euler_orders", orders)
+        return pose
 
     @classmethod
     def rest(cls, skeleton: Skeleton) -> "Pose":
         """The rest pose: root at its rest position, every rotation the identity."""
         n = len(skeleton)
-        return cls(skeleton.offsets[0], np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-                   np.zeros((n, 3)))._agreeing(skeleton)
-
-    def _agreeing(self, skeleton: Skeleton) -> Pose:
-        """This pose, marked as one whose Euler angles describe its rotations in
-        `skeleton`'s Euler orders (by construction, or checked): recording it as a key of
-        that skeleton skips the check (a slider move makes one; the check costs more)."""
-        object.__setattr__(self, "_agrees", tuple(skeleton.euler_orders))
-        return self
-
-    def _agrees_with(self, skeleton: Skeleton) -> bool:
-        return self.__dict__.get("_agrees") == tuple(skeleton.euler_orders)
+        return cls._checked(_frozen(skeleton.offsets[0]), _frozen(np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))),
+                            _frozen(np.zeros((n, 3))), tuple(skeleton.euler_orders))
 
     @classmethod
     def from_euler(cls, skeleton: Skeleton, root_position: npt.ArrayLike, euler: npt.ArrayLike,
@@ -89,30 +116,64 @@ class Pose:
             raise HumocapError(f"euler: expected shape ({len(skeleton)}, 3), got {e.shape}")
         if degrees:
             e = np.radians(e)
-        return cls(root_position, _quats_from_euler(skeleton, e), e)._agreeing(skeleton)
+        root = check_array(root_position, "root_position", 3)
+        if root.shape != (3,):
+            raise HumocapError(f"root_position: expected shape (3,), got {root.shape}")
+        return cls._checked(_frozen(root), _frozen(_quats_from_euler(skeleton, e)), _frozen(e),
+                            tuple(skeleton.euler_orders))
+
+    @classmethod
+    def batch(cls, skeleton: Skeleton, root_positions: npt.ArrayLike, rotations: npt.ArrayLike,
+              euler: npt.ArrayLike | None = None, *, name: str = "poses") -> list[Pose]:
+        """Many poses at once (K, 3) / (K, J, 4) / (K, J, 3), checked in one vectorised pass:
+        the fast way to build thousands of keys (a file's).  With ``euler``, every key's
+        angles must describe its rotations in the skeleton's orders; the error names the
+        first key (by position) and joint that disagree."""
+        roots = check_array(root_positions, f"{name}.root_positions", 3)
+        q = check_quat(rotations, f"{name}.rotations")
+        n = len(skeleton)
+        if roots.ndim != 2 or q.shape != (len(roots), n, 4):
+            raise HumocapError(f"{name}: expected root positions (K, 3) and rotations (K, {n}, 4), "
+                               f"got {roots.shape} and {q.shape}")
+        orders = tuple(skeleton.euler_orders)
+        e = None
+        if euler is not None:
+            e = check_array(euler, f"{name}.euler", 3)
+            if e.shape != q.shape[:-1] + (3,):
+                raise HumocapError(f"{name}.euler: expected shape {q.shape[:-1] + (3,)}, got {e.shape}")
+            off = _quat.angle(quat_from_euler_per_joint(e, orders), q)        # (K, J)
+            if np.any(off > EULER_TOL):
+                k, j = np.unravel_index(int(np.argmax(off > EULER_TOL)), off.shape)
+                raise HumocapError(
+                    f"{name}[{k}].euler: the angles of {skeleton.joint_names[j]} describe another "
+                    f"rotation than its quaternion ({np.degrees(off[k, j]):.3g}° apart)")
+        return [cls._checked(_frozen(roots[k]), _frozen(q[k]), None if e is None else _frozen(e[k]),
+                             None if e is None else orders) for k in range(len(roots))]
 
     def with_joint(self, skeleton: Skeleton, joint: int | str, euler: npt.ArrayLike,
                    degrees: bool = False) -> "Pose":
         """A copy with one joint set from Euler angles (3,) in that joint's order."""
-        j = skeleton.index(joint) if isinstance(joint, str) else int(joint)
+        j = skeleton.joint_index(joint)
         e3 = check_array(euler, "euler", 3)
+        if e3.shape != (3,):
+            raise HumocapError(f"euler: expected shape (3,), got {e3.shape}")
         if degrees:
             e3 = np.radians(e3)
+        orders = tuple(skeleton.euler_orders)
         eul = self.euler_angles(skeleton).copy()
         eul[j] = e3
         q = self.rotations.copy()
-        q[j] = quat_from_euler(e3, skeleton.euler_orders[j])
-        pose = Pose(self.root_position, q, eul)
-        if self.euler is None or self._agrees_with(skeleton):   # decomposed, or known to agree
-            pose._agreeing(skeleton)
-        return pose
+        q[j] = _quat.from_euler(e3, orders[j])
+        if self.euler is None or self.euler_orders == orders:   # decomposed, or known to agree
+            return Pose._checked(self.root_position, _frozen(q), _frozen(eul), orders)
+        return Pose(self.root_position, q, eul)                  # unverified stays unverified
 
     def with_root_position(self, position: npt.ArrayLike) -> Pose:
         """A copy with the whole body moved to `position` (metres)."""
-        pose = Pose(position, self.rotations, self.euler)
-        if "_agrees" in self.__dict__:
-            object.__setattr__(pose, "_agrees", self.__dict__["_agrees"])
-        return pose
+        root = check_array(position, "position", 3)
+        if root.shape != (3,):
+            raise HumocapError(f"position: expected shape (3,), got {root.shape}")
+        return Pose._checked(_frozen(root), self.rotations, self.euler, self.euler_orders)
 
     def euler_angles(self, skeleton: Skeleton) -> np.ndarray:
         """Euler angles (J, 3), radians: the entered ones if kept, else decomposed."""
@@ -129,6 +190,19 @@ class Pose:
                 and np.array_equal(self.rotations, other.rotations) and same_euler)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+#: Largest angle (radians) by which a pose's Euler angles may miss its quaternion.
+EULER_TOL = 1e-6
+
+
+def _euler_mismatch(orders: tuple[str, ...], euler: np.ndarray, q: np.ndarray) -> tuple[int, float] | None:
+    """(joint, degrees apart) of the worst joint whose Euler angles miss its quaternion, or None."""
+    off = _quat.angle(quat_from_euler_per_joint(euler, orders), q)
+    if np.any(off > EULER_TOL):
+        j = int(np.argmax(off))
+        return j, float(np.degrees(off[j]))
+    return None
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -158,6 +232,11 @@ class Motion:
     offsets : ndarray, shape (F, J, 3), optional
         Per-frame local joint offsets, for skeletons whose joints translate too (BVH
         joints with position channels); ``None`` means the skeleton's rest offsets.
+    frames : ndarray, shape (F,), optional
+        The video frame (0-based, possibly fractional) of each sample, strictly
+        increasing; ``None`` means ``0, 1, ..., F - 1``.  A motion sampled at chosen
+        frames (``KeyframeSet.interpolate(frames=...)``) keeps them, so its
+        :attr:`times` are the video's.
     """
 
     root_positions: np.ndarray
@@ -165,6 +244,7 @@ class Motion:
     fps: float
     skeleton: Skeleton
     offsets: np.ndarray | None = None
+    frames: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.root_positions = check_array(self.root_positions, "root_positions", 3)
@@ -183,6 +263,22 @@ class Motion:
             if self.offsets.shape != (len(self.rotations), n, 3):
                 raise HumocapError(f"offsets: expected shape ({len(self.rotations)}, {n}, 3), "
                                    f"got {self.offsets.shape}")
+        if self.frames is not None:
+            f = check_times(self.frames, "frames", increasing=True)
+            if f.shape != (len(self.rotations),):
+                raise HumocapError(f"frames: expected one frame per sample ({len(self.rotations)}), "
+                                   f"got shape {f.shape}")
+            self.frames = None if np.array_equal(f, np.arange(len(f))) else f
+
+    @property
+    def frame_indices(self) -> np.ndarray:
+        """The video frame of each sample (F,): :attr:`frames`, or ``0 .. F - 1``."""
+        return np.arange(len(self), dtype=float) if self.frames is None else np.array(self.frames)
+
+    @property
+    def uniform(self) -> bool:
+        """Whether the samples are consecutive frames (every frame from the first on)."""
+        return self.frames is None or bool(np.all(np.diff(self.frames) == 1.0))
 
     @property
     def n_frames(self) -> int:
@@ -193,8 +289,8 @@ class Motion:
 
     @property
     def times(self) -> np.ndarray:
-        """Time of each frame, seconds: ``frame / fps``."""
-        return np.arange(len(self)) / self.fps
+        """Time of each sample, seconds: ``frame / fps`` (see :attr:`frames`)."""
+        return self.frame_indices / self.fps
 
     def pose(self, frame: int) -> Pose:
         return Pose(self.root_positions[frame], self.rotations[frame])
@@ -260,12 +356,34 @@ class KeyframeSet:
     _keys: dict[int, Pose] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.fps) or self.fps <= 0:
+        if isinstance(self.fps, bool) or not isinstance(self.fps, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(self.fps) or self.fps <= 0:
             raise HumocapError(f"fps: expected a positive frame rate, got {self.fps!r}")
-        if isinstance(self.n_frames, bool) or int(self.n_frames) != self.n_frames or self.n_frames < 1:
-            raise HumocapError(f"n_frames: expected a positive whole number, got {self.n_frames!r}")
         self.fps = float(self.fps)
-        self.n_frames = int(self.n_frames)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name == "n_frames":
+            value = self._check_n_frames(value)
+        object.__setattr__(self, name, value)
+
+    def _check_n_frames(self, n: object) -> int:
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+            if not (isinstance(n, float) and n.is_integer() and n >= 1):
+                raise HumocapError(f"n_frames: expected a positive whole number, got {n!r}")
+        if n > MAX_FRAMES:
+            raise HumocapError(f"n_frames: {n} frames is more than humocap handles ({MAX_FRAMES:,}: "
+                               "11 hours at 25 fps; see humocap.motion.MAX_FRAMES)")
+        n = int(n)
+        keys = self.__dict__.get("_keys")
+        if keys:
+            past = sorted(f for f in keys if f >= n)
+            if past:
+                raise HumocapError(
+                    f"n_frames: {n} frames would leave the key{'s' if len(past) > 1 else ''} at frame"
+                    f"{'s' if len(past) > 1 else ''} {', '.join(map(str, past[:10]))}"
+                    f"{' ...' if len(past) > 10 else ''} outside the video; move or remove "
+                    f"{'them' if len(past) > 1 else 'it'} first")
+        return n
 
     # --------------------------------------------------------------- editing
     def _frame(self, frame: int, name: str = "frame") -> int:
@@ -276,23 +394,72 @@ class KeyframeSet:
             raise HumocapError(f"{name}: {frame} is outside the video (frames 0 to {self.n_frames - 1})")
         return frame
 
+    def _accept(self, pose: Pose, name: str = "pose") -> Pose:
+        """``pose`` as a key of this set: right joint count, Euler angles that describe its
+        rotations in the skeleton's orders (checked once when the pose does not already say
+        so; then a copy that says so is kept)."""
+        if not isinstance(pose, Pose):
+            raise HumocapError(f"{name}: expected a humocap.Pose, got {type(pose).__name__}")
+        if pose.rotations.shape[0] != len(self.skeleton):
+            raise HumocapError(f"{name}: has {pose.rotations.shape[0]} joints, the skeleton has "
+                               f"{len(self.skeleton)}")
+        orders = tuple(self.skeleton.euler_orders)
+        if pose.euler is None or pose.euler_orders == orders:
+            return pose
+        off = _euler_mismatch(orders, pose.euler, pose.rotations)
+        if off is not None:
+            raise HumocapError(
+                f"{name}: the Euler angles of {self.skeleton.joint_names[off[0]]} describe another "
+                f"rotation than its quaternion ({off[1]:.3g}° apart)")
+        return Pose._checked(pose.root_position, pose.rotations, pose.euler, orders)
+
     def set(self, frame: int, pose: Pose) -> None:
         """Record ``pose`` as the key at ``frame`` (replacing any key there)."""
         frame = self._frame(frame)
-        if not isinstance(pose, Pose):
-            raise HumocapError(f"pose: expected a humocap.Pose, got {type(pose).__name__}")
-        if pose.rotations.shape[0] != len(self.skeleton):
-            raise HumocapError(f"pose: has {pose.rotations.shape[0]} joints, the skeleton has "
-                               f"{len(self.skeleton)}")
-        if pose.euler is not None and not pose._agrees_with(self.skeleton):
-            off = _angle(_quats_from_euler(self.skeleton, pose.euler), pose.rotations)
-            if np.any(off > 1e-6):
-                j = int(np.argmax(off))
-                raise HumocapError(
-                    f"pose: the Euler angles of {self.skeleton.joint_names[j]} describe another rotation "
-                    f"than its quaternion ({np.degrees(off[j]):.3g}° apart)")
-            pose._agreeing(self.skeleton)          # checked once: its edits need no check
-        self._keys[frame] = pose
+        self._keys[frame] = self._accept(pose)
+
+    def update(self, keys: Mapping[int, Pose] | Iterable[tuple[int, Pose]]) -> None:
+        """Record many keys at once (all or none: nothing changes if one is bad)."""
+        items = list(keys.items() if isinstance(keys, Mapping) else keys)
+        checked = {self._frame(f, f"keys[{i}].frame"): self._accept(p, f"keys[{i}].pose")
+                   for i, (f, p) in enumerate(items)}
+        self._keys.update(checked)
+
+    def snapshot(self) -> KeySnapshot:
+        """The keys (and camera) now: an immutable value for undo, cheap to take (poses are
+        immutable and shared, not copied).  :meth:`restore` brings it back."""
+        return KeySnapshot(tuple(sorted(self._keys.items(), key=lambda kv: kv[0])), self.n_frames,
+                           None if self.camera is None else dict(self.camera))
+
+    def restore(self, snapshot: KeySnapshot) -> None:
+        """Make the keys (and camera) those of ``snapshot`` (from :meth:`snapshot`)."""
+        if not isinstance(snapshot, KeySnapshot):
+            raise HumocapError(f"snapshot: expected a KeySnapshot from KeyframeSet.snapshot(), "
+                               f"got {type(snapshot).__name__}")
+        self._keys = {}
+        self.n_frames = snapshot.n_frames
+        self._keys = dict(snapshot.keys)
+        self.camera = None if snapshot.camera is None else dict(snapshot.camera)
+
+    @classmethod
+    def from_motion(cls, motion: Motion, key_frames: npt.ArrayLike, **fields) -> KeyframeSet:
+        """Keys at ``key_frames`` (indices into ``motion``'s samples) with the motion's poses:
+        e.g. motion capture resampled into editable keys.  ``fields`` are passed on
+        (``video=``, ``camera=``, ``notes=``...)."""
+        if not isinstance(motion, Motion):
+            raise HumocapError(f"motion: expected a humocap.Motion, got {type(motion).__name__}")
+        frames = np.asarray(key_frames)
+        if frames.ndim != 1 or not len(frames) or not np.issubdtype(frames.dtype, np.integer):
+            raise HumocapError(f"key_frames: expected a non-empty 1-D array of frame indices, got {key_frames!r}")
+        if frames.min() < 0 or frames.max() >= len(motion):
+            raise HumocapError(f"key_frames: frames must lie in 0..{len(motion) - 1}, got "
+                               f"{int(frames.min())}..{int(frames.max())}")
+        frames = np.unique(frames)
+        keys = cls(motion.skeleton, motion.fps, len(motion), **fields)
+        poses = Pose.batch(motion.skeleton, motion.root_positions[frames], motion.rotations[frames],
+                           name="motion")
+        keys._keys = dict(zip(frames.tolist(), poses))
+        return keys
 
     def remove(self, frame: int) -> Pose:
         """Delete the key at ``frame`` and return it."""
@@ -360,29 +527,37 @@ class KeyframeSet:
 
         Rotations by ``method`` (one of :data:`humocap.interpolation.METHODS`); the root
         translation linearly, or by a C¹ cubic with ``"spline"``.  Frames before the first
-        key hold the first key's pose, frames after the last hold the last.
+        key hold the first key's pose, frames after the last hold the last.  With
+        ``frames`` (strictly increasing, fractional allowed) the motion keeps them as its
+        :attr:`Motion.frames`, so its times are the video's.
         """
-        if method not in METHODS:
-            raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+        method = check_method(method)
         kt, roots, quats, euler = self._stacked()
-        t = np.arange(self.n_frames, dtype=float) if frames is None else np.asarray(frames, dtype=float)
+        t = (np.arange(self.n_frames, dtype=float) if frames is None
+             else check_times(frames, "frames", increasing=True))
         rot = interpolate_rotations(kt, quats, t, method, order=list(self.skeleton.euler_orders),
                                     key_euler=euler, extrapolate="hold")
         return Motion(interpolate_positions(kt, roots, t, cubic=method == "spline"), rot, self.fps,
-                      self.skeleton)
+                      self.skeleton, frames=None if frames is None else t)
 
-    def check(self) -> list[KeyWarning]:
-        """Warnings about the keys, in frame order (see :class:`KeyWarning`)."""
+    def check(self, video_frames: int | None = None) -> list[KeyWarning]:
+        """Warnings about the keys, in frame order (see :class:`KeyWarning`).
+
+        ``video_frames``: the length of the video the keys are posed on, when it may be
+        shorter than the key range (a file reopened against another video): keys from that
+        frame on are reported as ``"outside_video"`` (they are kept; move or remove them).
+        """
         out: list[KeyWarning] = []
         if not self._keys:
             return out
         names = self.skeleton.joint_names
         kt, _, quats, euler = self._stacked()
         frames = [int(f) for f in kt]
+        last = self.n_frames if video_frames is None else min(self.n_frames, int(video_frames))
         for f in frames:
-            if f >= self.n_frames:
+            if f >= last:
                 out.append(KeyWarning("outside_video", f"key at frame {f} is outside the video "
-                                      f"(frames 0 to {self.n_frames - 1})", f))
+                                      f"(frames 0 to {last - 1}): move or remove it", f))
         # joint limits, on the Euler angles as entered
         lim = self.skeleton.limits
         low = euler < lim[None, :, :, 0] - 1e-9
@@ -396,7 +571,7 @@ class KeyframeSet:
                 frames[k], names[j]))
         # turns between consecutive keys
         if len(frames) > 1:
-            geo = _angle(quats[:-1], quats[1:])                       # (K-1, J), <= pi
+            geo = _quat.angle(quats[:-1], quats[1:])                       # (K-1, J), <= pi
             # the turn the user dialled: the largest unwrapped Euler-angle change
             dialled = np.abs(np.diff(euler, axis=0)).max(axis=-1)    # (K-1, J)
             for s, j in zip(*np.nonzero(dialled > np.pi + 1e-9)):
@@ -406,7 +581,7 @@ class KeyframeSet:
                     "over_half_turn",
                     f"frames {a}–{b}: {names[j]} turns {np.degrees(dialled[s, j]):.0f}° on one axis, "
                     "more than half a turn; interpolation takes the short way round "
-                    f"({np.degrees(geo[s, j]):.0f}°). Add a key in between, e.g. at frame {mid}.",
+                    f"({np.degrees(geo[s, j]):.0f}°). {_between(a, b)}",
                     a, names[j], b, mid if a < mid < b else None))
             for s, j in zip(*np.nonzero((geo > NEAR_HALF_TURN) & (dialled <= np.pi + 1e-9))):
                 a, b = frames[s], frames[s + 1]
@@ -414,8 +589,8 @@ class KeyframeSet:
                 out.append(KeyWarning(
                     "near_half_turn",
                     f"frames {a}–{b}: {names[j]} turns {np.degrees(geo[s, j]):.1f}°, close to half a "
-                    "turn: which way it turns is ambiguous. Add a key in between, e.g. at frame "
-                    f"{mid}.", a, names[j], b, mid if a < mid < b else None))
+                    f"turn: which way it turns is ambiguous. {_between(a, b)}",
+                    a, names[j], b, mid if a < mid < b else None))
         out.sort(key=lambda w: (w.frame, w.kind))
         return out
 
@@ -430,6 +605,33 @@ class KeyframeSet:
         """Read a key-frame file, validating every field."""
         from .io.keyframes import load
         return load(path)
+
+
+def _between(a: int, b: int) -> str:
+    """The advice for a turn between the keys at frames a < b."""
+    if b - a < 2:
+        return (f"No frame lies between these adjacent keys: move one of them further away, or "
+                "make the turn smaller.")
+    return f"Add a key in between, e.g. at frame {(a + b) // 2}."
+
+
+@dataclass(frozen=True, eq=False)
+class KeySnapshot:
+    """The keys of a :class:`KeyframeSet` at one moment (:meth:`KeyframeSet.snapshot`):
+    ``keys`` as ``(frame, Pose)`` pairs in frame order, the frame count and the camera."""
+
+    keys: tuple[tuple[int, Pose], ...]
+    n_frames: int
+    camera: dict | None = None
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, KeySnapshot):
+            return NotImplemented
+        return (self.n_frames == other.n_frames and self.camera == other.camera
+                and len(self.keys) == len(other.keys)
+                and all(fa == fb and pa == pb for (fa, pa), (fb, pb) in zip(self.keys, other.keys)))
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 def interpolate_positions(key_times: np.ndarray, key_positions: np.ndarray, times: np.ndarray,

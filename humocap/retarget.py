@@ -111,7 +111,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import HumocapError
-from .motion import KeyframeSet, Motion, Pose
+from .motion import KeyframeSet, Motion
 from .rotations import make_continuous, quat_from_matrix
 from .skeleton import HUMANOID_JOINTS, Skeleton, forward_kinematics
 
@@ -652,7 +652,4 @@ def keys_from_motion(motion: Motion, every: int = 18, *, first: int = 0) -> Keyf
     if motion.offsets is not None and np.any(motion.offsets[:, 1:] != motion.skeleton.offsets[1:]):
         raise HumocapError("motion: some joints translate (motion.offsets), which key frames "
                            "cannot hold; retarget it onto the humanoid first")
-    keys = KeyframeSet(motion.skeleton, motion.fps, n)
-    for f in sorted({*range(int(first), n, int(every)), n - 1}):
-        keys.set(f, Pose(motion.root_positions[f], motion.rotations[f]))
-    return keys
+    return KeyframeSet.from_motion(motion, np.array(sorted({*range(int(first), n, int(every)), n - 1})))

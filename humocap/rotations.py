@@ -26,13 +26,15 @@ their input and are used on hot paths.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from . import _quat
 from ._validation import check_array, check_quat
-from .errors import HumocapError
+from .errors import GimbalLockWarning, HumocapError
 
 __all__ = [
     "QUAT_IDENTITY", "EULER_ORDERS",
@@ -41,77 +43,20 @@ __all__ = [
     "quat_from_axis_angle", "axis_angle_from_quat",
     "quat_from_rotvec", "rotvec_from_quat",
     "quat_from_euler", "euler_from_quat", "quat_from_euler_per_joint", "euler_from_quat_per_joint",
-    "quat_angle", "canonical", "make_continuous",
+    "continuous_euler", "quat_angle", "canonical", "make_continuous",
     "rotation_from_quat", "quat_from_rotation",
 ]
 
 QUAT_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 QUAT_IDENTITY.setflags(write=False)
 
+#: |cos b| (Tait-Bryan orders) or |sin b| (proper Euler orders) of the middle angle b below
+#: which a decomposition is at gimbal lock (:class:`humocap.errors.GimbalLockWarning`).
+GIMBAL_LOCK_TOL = 1e-7
+
 #: The 12 intrinsic Euler orders: 6 Tait-Bryan (three different axes), 6 proper Euler.
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX",
                 "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")
-
-
-# ----------------------------------------------------------------------------- algebra
-def _multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ], axis=-1)
-
-
-def _conjugate(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def _matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    m = np.stack([
-        1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-        2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-        2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
-    ], axis=-1)
-    return m.reshape(q.shape[:-1] + (3, 3))
-
-
-def _from_rotvec(v: np.ndarray) -> np.ndarray:
-    angle = np.linalg.norm(v, axis=-1, keepdims=True)
-    # sin(angle/2)/angle, written with sinc so it is exact at angle = 0
-    scale = 0.5 * np.sinc(angle / (2 * np.pi))
-    return np.concatenate([np.cos(angle / 2), v * scale], axis=-1)
-
-
-def _rotvec(q: np.ndarray) -> np.ndarray:
-    q = np.where(q[..., :1] < 0, -q, q)  # w >= 0: angle in [0, pi]
-    w = q[..., :1]
-    u = q[..., 1:]
-    s = np.linalg.norm(u, axis=-1, keepdims=True)
-    small = s < 1e-8
-    # angle / s with angle = 2 atan2(s, w); series 2/w (1 - s^2 / 3w^2) for tiny s
-    with np.errstate(all="ignore"):  # np.where evaluates both branches
-        factor = np.where(small, (2.0 / w) * (1.0 - (s / w) ** 2 / 3.0),
-                          2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
-    return u * factor
-
-
-def _angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    r = _multiply(_conjugate(q0), q1)
-    return 2.0 * np.arctan2(np.linalg.norm(r[..., 1:], axis=-1), np.abs(r[..., 0]))
 
 
 # ----------------------------------------------------------------------------- public
@@ -133,12 +78,12 @@ def quat_multiply(p: npt.ArrayLike, q: npt.ArrayLike) -> np.ndarray:
     >>> np.round(quat_apply(quat_multiply(qz, qz), [1.0, 0, 0]), 12)
     array([-1.,  0.,  0.])
     """
-    return _multiply(check_quat(p, "p"), check_quat(q, "q"))
+    return _quat.multiply(check_quat(p, "p"), check_quat(q, "q"))
 
 
 def quat_conjugate(q: npt.ArrayLike) -> np.ndarray:
     """Conjugate (the inverse of a unit quaternion), shape (..., 4)."""
-    return _conjugate(check_quat(q))
+    return _quat.conjugate(check_quat(q))
 
 
 def quat_apply(q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
@@ -150,12 +95,12 @@ def quat_apply(q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
     v : array_like, shape (..., 3)
         Leading dimensions broadcast against ``q``'s.
     """
-    return _apply(check_quat(q), check_array(v, "v", 3))
+    return _quat.apply(check_quat(q), check_array(v, "v", 3))
 
 
 def matrix_from_quat(q: npt.ArrayLike) -> np.ndarray:
     """Rotation matrices, shape (..., 3, 3), from quaternions (..., 4)."""
-    return _matrix(check_quat(q))
+    return _quat.matrix(check_quat(q))
 
 
 def quat_from_matrix(m: npt.ArrayLike) -> np.ndarray:
@@ -205,7 +150,7 @@ def axis_angle_from_quat(q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
 
     The identity has angle 0 and, by convention, axis (1, 0, 0).
     """
-    v = _rotvec(check_quat(q))
+    v = _quat.rotvec(check_quat(q))
     angle = np.linalg.norm(v, axis=-1)
     axis = np.where(angle[..., None] > 0, v / np.where(angle > 0, angle, 1.0)[..., None],
                     np.array([1.0, 0.0, 0.0]))
@@ -214,12 +159,12 @@ def axis_angle_from_quat(q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
 
 def quat_from_rotvec(v: npt.ArrayLike) -> np.ndarray:
     """Quaternions (..., 4) from rotation vectors ``axis * angle`` (..., 3), radians."""
-    return _from_rotvec(check_array(v, "v", 3))
+    return _quat.from_rotvec(check_array(v, "v", 3))
 
 
 def rotvec_from_quat(q: npt.ArrayLike) -> np.ndarray:
     """Rotation vectors (..., 3), angle in [0, pi], from quaternions (..., 4)."""
-    return _rotvec(check_quat(q))
+    return _quat.rotvec(check_quat(q))
 
 
 def _check_order(order: str) -> str:
@@ -263,19 +208,7 @@ def quat_from_euler(angles: npt.ArrayLike, order: str = "XYZ", degrees: bool = F
     angles = check_array(angles, "angles", 3)
     if degrees:
         angles = np.deg2rad(angles)
-    return _from_euler(angles, order)
-
-
-def _from_euler(angles: np.ndarray, order: str) -> np.ndarray:
-    # intrinsic: q = q_axis1(a) * q_axis2(b) * q_axis3(c)
-    out = None
-    for k, axis in enumerate(order):
-        half = angles[..., k] / 2
-        q = np.zeros(angles.shape[:-1] + (4,))
-        q[..., 0] = np.cos(half)
-        q[..., 1 + "XYZ".index(axis)] = np.sin(half)
-        out = q if out is None else _multiply(out, q)
-    return out
+    return _quat.from_euler(angles, order)
 
 
 def euler_from_quat(q: npt.ArrayLike, order: str = "XYZ", degrees: bool = False) -> np.ndarray:
@@ -286,7 +219,7 @@ def euler_from_quat(q: npt.ArrayLike, order: str = "XYZ", degrees: bool = False)
 
     Warns
     -----
-    UserWarning
+    GimbalLockWarning
         Near gimbal lock, where the first and third axes line up and only their sum
         (or difference) is determined; the third angle is then set to zero.
     """
@@ -295,14 +228,19 @@ def euler_from_quat(q: npt.ArrayLike, order: str = "XYZ", degrees: bool = False)
     flat = q.reshape(-1, 4)
     if not len(flat):
         return np.zeros(q.shape[:-1] + (3,))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        angles = rotation_from_quat(flat).as_euler(order, degrees=degrees)
-    if any("Gimbal lock" in str(w.message) for w in caught):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)      # scipy's own; ours is below
+        angles = rotation_from_quat(flat).as_euler(order)
+    middle = angles[:, 1]
+    # the first and third axes line up where cos(b) = 0 (Tait-Bryan) or sin(b) = 0 (proper)
+    lock = np.abs(np.sin(middle) if order[0] == order[2] else np.cos(middle)) < GIMBAL_LOCK_TOL
+    if np.any(lock):
         warnings.warn(
             f"gimbal lock in Euler order {order}: the first and third axes line up, so only "
-            "their combined angle is defined; the third angle is set to zero", UserWarning,
+            "their combined angle is defined; the third angle is set to zero", GimbalLockWarning,
             stacklevel=2)
+    if degrees:
+        angles = np.degrees(angles)
     return angles.reshape(q.shape[:-1] + (3,))
 
 
@@ -331,6 +269,104 @@ def euler_from_quat_per_joint(q: npt.ArrayLike, orders, degrees: bool = False) -
     return _per_order(lambda v, o: euler_from_quat(v, o, degrees), check_quat(q), orders, 3)
 
 
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped into [-π, π)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def continuous_euler(q: npt.ArrayLike, orders: str | Sequence[str], start: npt.ArrayLike | None = None,
+                     degrees: bool = False) -> np.ndarray:
+    """Euler angles of a path of rotations that change continuously: no 2π or branch jumps.
+
+    Parameters
+    ----------
+    q : array_like, shape (F, 4) or (F, J, 4)
+        A path of F orientations (of J joints).
+    orders : str or sequence of str
+        The Euler order (one for (F, 4); one per joint, or one for all, for (F, J, 4)).
+    start : array_like, shape (3,) or (J, 3), optional
+        Angles (radians) to continue from, e.g. the angles a user entered at the first
+        frame; by default the first frame's principal decomposition.
+    degrees : bool
+        Return degrees.
+
+    Returns
+    -------
+    ndarray, shape (F, 3) or (F, J, 3)
+
+    Every rotation has two Euler triples (mod 2π): ``(a, b, c)`` and ``(a + π, π - b, c + π)``
+    for three different axes (``(a + π, -b, c + π)`` when the first and last are the same).
+    A decomposition returns the one with the middle angle in its principal range, so a path
+    through ``b = ±90°`` jumps by 180° in ``a`` and ``c``.  Here each frame takes the triple
+    (continued without 2π jumps) nearest to where the angles would be if they kept their
+    rate.  At gimbal lock only ``a + σc`` (σ = ±1) is defined, and the frame takes the split
+    nearest that prediction: a lerp of Euler angles through gimbal lock comes back exactly.
+
+    Examples
+    --------
+    >>> turn = quat_from_euler(np.radians([[170, 0, 0], [-170, 0, 0]]), "XYZ")
+    >>> np.round(np.degrees(continuous_euler(turn, "XYZ")[:, 0]), 6)
+    array([170., 190.])
+    """
+    q = check_quat(q)
+    if q.ndim not in (2, 3):
+        raise HumocapError(f"q: expected a path of rotations (F, 4) or (F, J, 4), got shape {q.shape}")
+    single = q.ndim == 2
+    qj = q[:, None] if single else q
+    n_joints = qj.shape[1]
+    order_list = [orders] * n_joints if isinstance(orders, str) else list(orders)
+    if len(order_list) == 1 and n_joints > 1:
+        order_list *= n_joints
+    if len(order_list) != n_joints:
+        raise HumocapError(f"orders: expected one Euler order per joint ({n_joints}), got {len(order_list)}")
+    st = None
+    if start is not None:
+        st = check_array(start, "start", 3).reshape(-1, 3)
+        if st.shape[0] != n_joints:
+            raise HumocapError(f"start: expected shape {(3,) if single else (n_joints, 3)}, "
+                               f"got {np.shape(start)}")
+    out = np.empty(qj.shape[:-1] + (3,))
+    for order in set(order_list):
+        cols = [j for j, o in enumerate(order_list) if o == order]
+        out[:, cols] = _continuous(qj[:, cols], _check_order(order), None if st is None else st[cols])
+    if degrees:
+        out = np.degrees(out)
+    return out[:, 0] if single else out
+
+
+def _continuous(q: np.ndarray, order: str, start: np.ndarray | None) -> np.ndarray:
+    """:func:`continuous_euler` for (F, J, 4) rotations in one order."""
+    if not len(q):
+        return np.zeros(q.shape[:-1] + (3,))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GimbalLockWarning)      # handled here
+        e = euler_from_quat(q, order)                            # (F, J, 3)
+    proper = order[0] == order[2]
+    alt = e + np.pi
+    alt[..., 1] = -e[..., 1] if proper else np.pi - e[..., 1]
+    locked = np.abs(np.sin(e[..., 1]) if proper else np.cos(e[..., 1])) < GIMBAL_LOCK_TOL
+    # at lock, the sign σ with which the third angle adds to the first
+    probe = _quat.from_euler(e + np.array([-0.1, 0.0, 0.1]), order)
+    sigma = np.where(_quat.angle(probe, _quat.from_euler(e, order)) < 1e-6, 1.0, -1.0)
+    out = np.empty_like(e)
+    prev = e[0] if start is None else np.asarray(start, dtype=float)
+    rate = np.zeros_like(prev)
+    for i in range(len(e)):                  # sequential: each frame depends on the last ones
+        ref = prev + rate
+        near = ref + _wrap(np.stack([e[i], alt[i]]) - ref)          # (2, J, 3): both, continued
+        pick = np.argmin(np.sum((near - ref) ** 2, axis=-1), axis=0)
+        cur = np.where((pick == 0)[:, None], near[0], near[1])
+        if np.any(locked[i]):
+            s = sigma[i]
+            w = _wrap(e[i, :, 0] + s * e[i, :, 2] - ref[:, 0] - s * ref[:, 2])
+            at_lock = ref + np.stack([w / 2, _wrap(e[i, :, 1] - ref[:, 1]), s * w / 2], axis=-1)
+            cur = np.where(locked[i][:, None], at_lock, cur)
+        out[i] = cur
+        rate = cur - prev if i else rate
+        prev = cur
+    return out
+
+
 def quat_angle(q0: npt.ArrayLike, q1: npt.ArrayLike | None = None) -> np.ndarray:
     """Geodesic angle in [0, pi] between orientations (double-cover aware).
 
@@ -340,7 +376,7 @@ def quat_angle(q0: npt.ArrayLike, q1: npt.ArrayLike | None = None) -> np.ndarray
     """
     q0 = check_quat(q0, "q0")
     q1 = np.broadcast_to(QUAT_IDENTITY, q0.shape) if q1 is None else check_quat(q1, "q1")
-    return _angle(q0, q1)
+    return _quat.angle(q0, q1)
 
 
 def canonical(q: npt.ArrayLike) -> np.ndarray:
@@ -368,3 +404,8 @@ def make_continuous(q: npt.ArrayLike, axis: int = 0) -> np.ndarray:
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
     out = np.concatenate([q[:1], q[1:] * flips[..., None]], axis=0)
     return np.moveaxis(out, 0, ax)
+
+
+# TEMPORARY (removed when the modules being split are swept): old private names
+_angle, _conjugate, _multiply, _rotvec, _apply, _from_euler = (
+    _quat.angle, _quat.conjugate, _quat.multiply, _quat.rotvec, _quat.apply, _quat.from_euler)

@@ -256,7 +256,7 @@ class PoseSession:
         with self._lock:
             p = self.pose
             if p.euler is None:                                # an interpolated pose
-                p = Pose(p.root_position, p.rotations, p.euler_angles(self.skeleton))._agreeing(self.skeleton)
+                p = Pose(p.root_position, p.rotations, p.euler_angles(self.skeleton), self.skeleton.euler_orders)
             return self._edit(p.with_root_position(position), ("root",))
 
     def reset_joint(self, joint: int | str) -> Pose:

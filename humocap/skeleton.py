@@ -28,7 +28,8 @@ import numpy.typing as npt
 
 from ._validation import check_array, check_quat
 from .errors import HumocapError
-from .rotations import EULER_ORDERS, _matrix
+from . import _quat
+from .rotations import EULER_ORDERS
 
 __all__ = ["Skeleton", "forward_kinematics", "HUMANOID_JOINTS"]
 
@@ -289,14 +290,34 @@ class Skeleton:
         except ValueError:
             raise HumocapError(f"unknown joint {name!r}; joints are {', '.join(self.joint_names)}") from None
 
+    def joint_index(self, joint: int | str, name: str = "joint") -> int:
+        """Index of a joint given by name or index, checked: the one joint lookup.
+
+        >>> sk = Skeleton.humanoid()
+        >>> sk.joint_index("l_elbow") == sk.joint_index(sk.index("l_elbow"))
+        True
+        >>> sk.joint_index(99)
+        Traceback (most recent call last):
+        ...
+        humocap.errors.HumocapError: joint: index 99 is out of range for 16 joints (0 to 15)
+        """
+        if isinstance(joint, str):
+            return self.index(joint)
+        if isinstance(joint, (int, np.integer)) and not isinstance(joint, (bool, np.bool_)):
+            if not 0 <= joint < len(self.joint_names):
+                raise HumocapError(f"{name}: index {joint} is out of range for {len(self.joint_names)} "
+                                   f"joints (0 to {len(self.joint_names) - 1})")
+            return int(joint)
+        raise HumocapError(f"{name}: expected a joint name or index, got {joint!r}")
+
     def children(self, joint: int | str) -> list[int]:
         """Indices of the joints whose parent is ``joint``."""
-        j = self.index(joint) if isinstance(joint, str) else int(joint)
+        j = self.joint_index(joint)
         return [int(i) for i in np.flatnonzero(self.parents == j)]
 
     def mirror(self, joint: int | str) -> int:
         """Index of the joint's left/right counterpart (itself on the midline)."""
-        j = self.index(joint) if isinstance(joint, str) else int(joint)
+        j = self.joint_index(joint)
         m = _mirror_name(self.joint_names[j])
         return self.joint_names.index(m) if m in self.joint_names else j
 
@@ -324,7 +345,7 @@ class Skeleton:
 
     def segment_length(self, joint: int | str) -> float:
         """Length of the segment joint ``joint`` moves (start to end of its capsule)."""
-        j = self.index(joint) if isinstance(joint, str) else int(joint)
+        j = self.joint_index(joint)
         return float(np.linalg.norm(self.segment_ends[j] - self.segment_starts[j]))
 
     # --------------------------------------------------------------- sizing
@@ -352,7 +373,11 @@ class Skeleton:
         if height is not None:
             if not np.isfinite(height) or height <= 0:
                 raise HumocapError(f"height: expected a positive number of metres, got {height!r}")
-            s = float(height) / self.height
+            current = self.height
+            if not current > 0:
+                raise HumocapError("height: this skeleton has no height to scale (every segment and "
+                                   "offset has zero length); size its segments with lengths= instead")
+            s = float(height) / current
             offsets, starts, ends, radii = offsets * s, starts * s, ends * s, radii * s
         wanted: dict[int, float] = {}
         for key, value in (lengths or {}).items():
@@ -456,7 +481,7 @@ def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
 
 def _fk(parents: np.ndarray, root: np.ndarray, q: np.ndarray,
         offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    local = _matrix(q)                                     # (..., J, 3, 3)
+    local = _quat.matrix(q)                                     # (..., J, 3, 3)
     rot = np.empty_like(local)
     pos = np.empty(q.shape[:-1] + (3,))
     rot[..., 0, :, :] = local[..., 0, :, :]

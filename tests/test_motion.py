@@ -177,8 +177,11 @@ def test_check_flags_joint_limits_and_keys_outside_the_video(sk):
     ks.set(90, euler_pose(sk, l_knee=[-60, 0, 0]))            # a knee bent forwards
     limit = [x for x in ks.check() if x.kind == "joint_limit"]
     assert len(limit) == 1 and limit[0].joint == "l_knee" and "X angle -60.0°" in limit[0].message
-    ks.n_frames = 50                                          # reopened against a shorter video
-    assert [x.frame for x in ks.check() if x.kind == "outside_video"] == [90]
+    with pytest.raises(HumocapError, match="would leave the key at frame 90 outside the video"):
+        ks.n_frames = 50                                      # keys are never orphaned
+    assert ks.n_frames == 100 and ks.frames == [0, 90]
+    # reopened against a shorter video: the key stays, and check() says where it is
+    assert [x.frame for x in ks.check(video_frames=50) if x.kind == "outside_video"] == [90]
 
 
 def test_check_on_decomposed_keys_does_not_invent_turns(sk, rng):
