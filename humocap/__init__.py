@@ -10,12 +10,11 @@ facing +Z, left +X) and :mod:`humocap.motion` (0-based frame indices, time = fra
 """
 
 from . import interpolation, rotations
+from ._version import __version__
 from .errors import FileFormatError, HumocapError
 from .interpolation import METHODS, interpolate_rotations
 from .motion import KeyframeSet, KeyWarning, Motion, Pose
 from .skeleton import Skeleton, forward_kinematics
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Skeleton", "forward_kinematics", "Pose", "Motion", "KeyframeSet", "KeyWarning",

@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__
+from ._version import __version__
 from .errors import HumocapError
 from .interpolation import METHODS
 
@@ -79,8 +79,18 @@ def _read_input(path: Path, args: argparse.Namespace):
 EXPORTERS = (".bvh", ".x3d", ".wrl", ".glb", ".gltf", ".csv")
 
 
+def _refuse_overwrite(src: Path, out: Path, force: bool, what: str) -> None:
+    """Never write over the input; an existing ``what`` only with ``--force``."""
+    if out.exists() and src.exists() and os.path.samefile(src, out):
+        raise HumocapError(f"{out}: is the input file; choose another --to (the input is never overwritten)")
+    if out.exists() and not force:
+        raise HumocapError(f"{out}: already exists; pass --force to replace this {what}, or choose "
+                           "another --to")
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     src, out = Path(args.input), Path(args.to)
+    _refuse_overwrite(src, out, True, "file")
     suffix = out.suffix.lower()
     if suffix not in EXPORTERS:
         raise HumocapError(f"{out}: unknown output type {suffix or '(none)'}; expected one of "
@@ -111,6 +121,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_import(args: argparse.Namespace) -> int:
     from .retarget import keys_from_motion, retarget
     src, out = Path(args.clip), Path(args.to)
+    _refuse_overwrite(src, out, args.force, "key-frame file (your keys)")
     _step(f"reading {src}")
     skeleton, keys, motion = _read_input(src, args)
     if motion is None:
@@ -155,6 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--keep-skeleton", action="store_true",
                      help="keep the clip's own skeleton instead of retargeting onto the humanoid")
     imp.add_argument("--up-axis", default="y", choices=("y", "z"), help="of the BVH (default y)")
+    imp.add_argument("--force", action="store_true", help="replace an existing key-frame file")
     imp.set_defaults(func=cmd_import)
     sub.add_parser("study", help="key-frame study on motion-capture clips (humocap study --help)")
     return p
@@ -168,8 +180,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (HumocapError, FileNotFoundError) as exc:
+    except HumocapError as exc:
         print(f"humocap: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:                     # a missing file, a folder, no permission, a full disk
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"humocap: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. `humocap check ... | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

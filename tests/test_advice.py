@@ -267,3 +267,14 @@ def test_rebuild_is_what_a_keyframe_set_interpolates(clips):
         theirs = ks.interpolate(method)
         assert np.degrees(quat_angle(ours.rotations, theirs.rotations)).max() < 1e-9, method
         np.testing.assert_allclose(ours.root_positions, theirs.root_positions, atol=1e-12)
+
+
+def test_suggest_keys_bounds_must_be_numbers():
+    # before: suggest_keys(motion, "5") raised a numpy TypeError
+    sk = humocap.Skeleton.humanoid()
+    motion = humocap.Motion(np.zeros((10, 3)), np.tile([1.0, 0, 0, 0], (10, len(sk), 1)), 30.0, sk)
+    for bad in ("5", None, True, -1.0, float("nan")):
+        with pytest.raises(HumocapError, match="max_error_deg: expected a positive angle in degrees"):
+            suggest_keys(motion, bad)
+    with pytest.raises(HumocapError, match="max_position_m"):
+        suggest_keys(motion, 5.0, max_position_m="0.1")

@@ -98,3 +98,46 @@ def test_import_command_turns_a_cmu_clip_into_humanoid_keys(tmp_path, shared_dat
     assert keys.skeleton.joint_names == Skeleton.humanoid().joint_names
     assert keys.frames[:3] == [0, 18, 36] and keys.frames[-1] == 993 and keys.fps == 120
     assert "done:" in capsys.readouterr().err
+
+
+def test_import_never_writes_over_its_input_or_existing_keys(tmp_path, shared_data, capsys):
+    # before: `humocap import X --to X` replaced the BVH with JSON and exited 0
+    clip = tmp_path / "walk.bvh"
+    clip.write_bytes((shared_data / "bvh" / "cmu_131_01_walk.bvh").read_bytes())
+    before = clip.read_bytes()
+    assert main(["import", str(clip), "--to", str(clip)]) == 2
+    assert "is the input file" in capsys.readouterr().err and clip.read_bytes() == before
+    # an existing key file (hand-posed keys) is kept unless --force
+    keys_path = tmp_path / "mine.humocap.json"
+    sk = Skeleton.humanoid()
+    mine = KeyframeSet(sk, 25, 50)
+    mine.set(7, Pose.rest(sk).with_joint(sk, "l_elbow", [-40, 0, 0], degrees=True))
+    mine.save(keys_path)
+    saved = keys_path.read_bytes()
+    for extra in ([], ["--keep-skeleton"]):
+        assert main(["import", str(clip), "--to", str(keys_path), *extra]) == 2
+        assert "already exists; pass --force" in capsys.readouterr().err
+        assert keys_path.read_bytes() == saved
+    assert main(["import", str(clip), "--to", str(keys_path), "--every", "200", "--force"]) == 0
+    assert KeyframeSet.load(keys_path).frames[:2] == [0, 200]
+
+
+def test_export_never_writes_over_its_input(tmp_path, capsys):
+    sk = Skeleton.humanoid()
+    keys = KeyframeSet(sk, 25, 10)
+    keys.set(0, Pose.rest(sk))
+    src = tmp_path / "k.humocap.json"
+    keys.save(src)
+    link = tmp_path / "same.json"
+    link.symlink_to(src)
+    assert main(["export", str(src), "--to", str(link)]) == 2
+    assert "is the input file" in capsys.readouterr().err
+    assert KeyframeSet.load(src).frames == [0]
+
+
+def test_cli_reports_file_system_errors_without_a_traceback(tmp_path, capsys):
+    folder = tmp_path / "keys.humocap.json"
+    folder.mkdir()
+    assert main(["check", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("humocap: error:") and "keys.humocap.json" in err and "Traceback" not in err

@@ -272,3 +272,22 @@ def test_path_length_and_speed_units():
     q = about_z(np.linspace(0, 90, 11))
     np.testing.assert_allclose(path_length(q), np.pi / 2)
     np.testing.assert_allclose(angular_speed(q, dt=0.5), np.radians(9) / 0.5)
+
+
+def test_check_method_is_the_one_method_check():
+    from humocap.interpolation import check_method
+    for m in METHODS:
+        assert check_method(m) == m
+    for bad in ("lerp", None, 3, "SLERP"):
+        with pytest.raises(HumocapError, match="method: expected one of euler, axis_angle"):
+            check_method(bad)
+    with pytest.raises(HumocapError, match="how: expected one of slerp, nlerp"):
+        check_method("euler", "how", allowed=("slerp", "nlerp"))
+
+
+def test_nlerp_of_opposite_quaternions_without_shortest_path_is_an_error_not_nan():
+    q = np.array([0.5, 0.5, 0.5, 0.5])
+    with pytest.raises(HumocapError, match="no unique nlerp path"):
+        nlerp(q, -q, 0.5, shortest_path=False)
+    with pytest.raises(HumocapError, match="no unique slerp path"):
+        slerp(q, -q, 0.5, shortest_path=False)

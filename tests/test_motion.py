@@ -200,3 +200,98 @@ def test_motion_validation(sk):
         Motion(np.zeros((3, 3)), random_quats(np.random.default_rng(0), 4, 16), 30, sk)
     with pytest.raises(HumocapError, match="fps"):
         Motion(np.zeros((4, 3)), random_quats(np.random.default_rng(0), 4, 16), 0, sk)
+
+
+# ----------------------------------------------------------------------------- seams (issue 14)
+def test_interpolate_at_chosen_frames_keeps_the_video_times(sk):
+    # before: a motion sampled at frames 10, 20, 30 said its times were 0, 1/25, 2/25 s
+    ks = KeyframeSet(sk, fps=25, n_frames=100)
+    ks.set(0, euler_pose(sk))
+    ks.set(50, euler_pose(sk, l_elbow=[-90, 0, 0]))
+    m = ks.interpolate("slerp", frames=[10, 20, 30])
+    np.testing.assert_array_equal(m.times, [0.4, 0.8, 1.2])
+    np.testing.assert_array_equal(m.frame_indices, [10, 20, 30])
+    assert not m.uniform and ks.interpolate("slerp").uniform
+    # the same poses as the full motion at those frames
+    full = ks.interpolate("slerp")
+    np.testing.assert_array_equal(m.rotations, full.rotations[[10, 20, 30]])
+    with pytest.raises(HumocapError, match="frames"):
+        ks.interpolate("slerp", frames=[30, 20])
+
+
+def test_snapshot_and_restore_bring_back_keys_and_camera(sk):
+    ks = KeyframeSet(sk, fps=25, n_frames=100, camera={"focal": 1000})
+    ks.set(0, euler_pose(sk))
+    snap = ks.snapshot()
+    ks.set(10, euler_pose(sk, l_knee=[30, 0, 0]))
+    ks.remove(0)
+    ks.camera = {"focal": 1500}
+    assert ks.snapshot() != snap
+    ks.restore(snap)
+    assert ks.frames == [0] and ks[0] == euler_pose(sk) and ks.camera == {"focal": 1000}
+    assert ks.snapshot() == snap
+    with pytest.raises(HumocapError, match="KeySnapshot"):
+        ks.restore({0: Pose.rest(sk)})
+
+
+def test_from_motion_takes_the_motion_poses_at_the_key_frames(sk, rng):
+    q = random_quats(rng, 40, len(sk))
+    m = Motion(rng.normal(size=(40, 3)), q, 30.0, sk)
+    ks = KeyframeSet.from_motion(m, [0, 13, 39], notes="from capture")
+    assert ks.frames == [0, 13, 39] and ks.n_frames == 40 and ks.fps == 30.0 and ks.notes == "from capture"
+    for f in ks.frames:
+        assert_quat_equal(ks[f].rotations, q[f])
+        np.testing.assert_array_equal(ks[f].root_position, m.root_positions[f])
+        assert ks[f].euler is None
+    with pytest.raises(HumocapError, match="key_frames"):
+        KeyframeSet.from_motion(m, [0, 40])
+    with pytest.raises(HumocapError, match="key_frames"):
+        KeyframeSet.from_motion(m, [0.5])
+
+
+def test_pose_says_which_euler_orders_its_angles_are_in(sk):
+    p = Pose.from_euler(sk, [0, 1, 0], np.full((len(sk), 3), 0.3))
+    assert p.euler_orders == tuple(sk.euler_orders)
+    assert p.with_joint(sk, "l_elbow", [0.1, 0, 0]).euler_orders == tuple(sk.euler_orders)
+    assert Pose(p.root_position, p.rotations, p.euler).euler_orders is None       # unverified
+    # the constructor checks angles given with their orders, once
+    with pytest.raises(HumocapError, match="another rotation"):
+        Pose(p.root_position, p.rotations, p.euler + 0.1, sk.euler_orders)
+    with pytest.raises(HumocapError, match="euler_orders"):
+        Pose(p.root_position, p.rotations, None, sk.euler_orders)
+    # a key set from an unverified pose is checked and kept as a verified copy
+    ks = KeyframeSet(sk, 25, 10)
+    ks.set(0, Pose(p.root_position, p.rotations, p.euler))
+    assert ks[0] == p and ks[0].euler_orders == tuple(sk.euler_orders)
+
+
+def test_pose_batch_checks_many_keys_at_once_and_names_the_bad_one(sk, rng):
+    e = rng.uniform(-1, 1, size=(5, len(sk), 3))
+    q = np.stack([Pose.from_euler(sk, [0, 1, 0], e[k]).rotations for k in range(5)])
+    poses = Pose.batch(sk, np.zeros((5, 3)), q, e)
+    assert [p.euler_orders for p in poses] == [tuple(sk.euler_orders)] * 5
+    e[3, sk.index("r_knee"), 0] += 0.2
+    with pytest.raises(HumocapError, match=r"poses\[3\]\.euler: the angles of r_knee"):
+        Pose.batch(sk, np.zeros((5, 3)), q, e)
+
+
+def test_n_frames_is_bounded_by_memory(sk):
+    from humocap.motion import MAX_FRAMES
+    with pytest.raises(HumocapError, match="more than humocap handles"):
+        KeyframeSet(sk, 25, 10**9)
+    with pytest.raises(HumocapError, match="more than humocap handles"):
+        KeyframeSet(sk, 25, 10**400)
+    assert KeyframeSet(sk, 25, MAX_FRAMES).n_frames == MAX_FRAMES
+    for bad in (True, 2.5, "100", 0):
+        with pytest.raises(HumocapError, match="n_frames"):
+            KeyframeSet(sk, 25, bad)
+
+
+def test_turn_between_adjacent_keys_does_not_suggest_an_impossible_frame(sk):
+    # before: keys at frames 0 and 1 that turn 540° got the hint "add a key at frame 0"
+    ks = KeyframeSet(sk, fps=25, n_frames=10)
+    ks.set(0, euler_pose(sk))
+    ks.set(1, euler_pose(sk, l_shoulder=[540, 0, 0]))
+    over = [w for w in ks.check() if w.kind == "over_half_turn"]
+    assert over and over[0].suggested_frame is None
+    assert "at frame" not in over[0].message and "adjacent" in over[0].message

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from humocap import HumocapError
+from humocap.errors import GimbalLockWarning
+from hypothesis.extra.numpy import arrays
 from humocap import rotations as R
 from conftest import assert_quat_equal, quat_angle_np, quats, random_quats
 
@@ -219,3 +221,61 @@ def test_unit_quaternions_are_not_renormalised():
     from humocap._validation import check_quat
     assert check_quat(q) is not None and np.array_equal(check_quat(q), q)
     np.testing.assert_allclose(np.linalg.norm(check_quat(q * 3)), 1.0)
+
+
+# ----------------------------------------------------------------------------- continuous Euler angles
+def test_continuous_euler_equals_unwrapped_scipy_away_from_the_branch_switch():
+    t = np.linspace(0, 1, 200)
+    # a path that turns 400° about x while pitching gently: scipy's angles wrap, ours continue
+    angles = np.stack([np.radians(400) * t, 0.3 * np.sin(6 * t), 0.2 * t], axis=-1)
+    q = R.quat_from_euler(angles, "XYZ")
+    ours = R.continuous_euler(q, "XYZ")
+    ref = np.unwrap(scipy_rot(q).as_euler("XYZ"), axis=0)
+    np.testing.assert_allclose(ours, ref, atol=1e-9)
+    np.testing.assert_allclose(ours, angles, atol=1e-9)
+
+
+def test_continuous_euler_goes_over_the_top_without_a_half_turn_jump():
+    # pitch through +90° (gimbal lock at the middle frame) and on to 120°
+    b = np.radians(np.linspace(60, 120, 61))
+    angles = np.stack([np.full_like(b, 0.2), b, np.full_like(b, -0.1)], axis=-1)
+    q = R.quat_from_euler(angles, "XYZ")
+    with pytest.warns(GimbalLockWarning):
+        principal = R.euler_from_quat(q, "XYZ")
+    assert np.abs(np.diff(principal, axis=0)).max() > 3          # the principal triple jumps by π
+    ours = R.continuous_euler(q, "XYZ")
+    assert np.abs(np.diff(ours, axis=0)).max() < 0.02             # ours stays on its branch
+    assert_quat_equal(R.quat_from_euler(ours, "XYZ"), q, atol=1e-9)
+
+
+@given(arrays(np.float64, (12, 3, 4), elements=st.floats(-1, 1, allow_nan=False)).filter(
+    lambda v: np.linalg.norm(v, axis=-1).min() > 1e-3))
+def test_continuous_euler_describes_the_same_rotations(v):
+    q = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    orders = ["XYZ", "ZXZ", "YXZ"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GimbalLockWarning)
+        e = R.continuous_euler(q, orders)
+    assert e.shape == (12, 3, 3)
+    assert_quat_equal(R.quat_from_euler_per_joint(e, orders), q, atol=1e-7)
+
+
+def test_continuous_euler_continues_from_a_given_start():
+    q = R.quat_from_euler([[0.1, 0.2, 0.3]] * 3, "XYZ")
+    e = R.continuous_euler(q, "XYZ", start=[0.1 + 2 * np.pi, 0.2, 0.3])
+    np.testing.assert_allclose(e[:, 0], 0.1 + 2 * np.pi, atol=1e-12)
+    with pytest.raises(HumocapError, match="orders"):
+        R.continuous_euler(np.tile(q[:, None], (1, 2, 1)), ["XYZ"] * 3)
+
+
+def test_gimbal_lock_is_a_warning_category_of_its_own():
+    q = R.quat_from_euler([0.3, np.pi / 2, 0.2], "XYZ")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        R.euler_from_quat(q, "XYZ")
+    assert [w.category for w in caught] == [GimbalLockWarning]   # scipy's own is not passed on
+    assert issubclass(GimbalLockWarning, UserWarning)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        R.euler_from_quat(R.quat_from_euler([0.3, 1.2, 0.2], "XYZ"), "XYZ")
+    assert caught == []

@@ -201,3 +201,25 @@ def test_joint_limits_are_radians_in_the_joint_order(sk):
     q = quat_from_euler(np.radians([120, 0, 0]), "XYZ")
     p = world(sk, rotations=np.where(np.arange(len(sk))[:, None] == knee, q, rest(sk)))
     assert p[sk.index("l_ankle"), 2] < p[knee, 2]  # positive knee angle sends the foot back
+
+
+def test_joint_index_is_the_one_checked_lookup():
+    sk = Skeleton.humanoid()
+    assert sk.joint_index("l_knee") == sk.joint_names.index("l_knee")
+    assert sk.joint_index(np.int64(3)) == 3
+    for bad, match in ((16, "out of range"), (-1, "out of range"), (True, "name or index"),
+                       (1.0, "name or index"), ("knee", "unknown joint")):
+        with pytest.raises(HumocapError, match=match):
+            sk.joint_index(bad)
+    # the lookups that used to leak IndexError now say what is wrong
+    with pytest.raises(HumocapError, match="out of range"):
+        sk.mirror(40)
+    with pytest.raises(HumocapError, match="out of range"):
+        sk.children(40)
+
+
+def test_resizing_a_skeleton_without_height_is_a_clear_error():
+    sk = Skeleton.humanoid()
+    flat = Skeleton(sk.joint_names, sk.parents, np.zeros_like(sk.offsets), sk.euler_orders, sk.limits)
+    with pytest.raises(HumocapError, match="no height to scale"):
+        flat.resized(1.8)
