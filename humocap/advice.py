@@ -389,9 +389,13 @@ def suggest_keys(motion: Motion, max_error_deg: float, method: Method = "slerp",
 
     Examples
     --------
-    >>> from humocap.io import bvh                               # doctest: +SKIP
-    >>> skeleton, motion = bvh.load("walk.bvh")                  # doctest: +SKIP
-    >>> keys = suggest_keys(motion, 5.0, "slerp")                # doctest: +SKIP
+    >>> from humocap.io import bvh
+    >>> skeleton, motion = bvh.load("walk.bvh")
+    >>> len(motion), motion.fps                                 # a CMU walk at 120 fps
+    (994, 120.0)
+    >>> keys = suggest_keys(motion, 5.0, "slerp")
+    >>> len(keys), keys[:3], keys[-1]
+    (157, [0, 3, 9], 993)
     """
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")

@@ -550,9 +550,13 @@ def retarget(motion: Motion, target_skeleton: Skeleton | None = None,
     Examples
     --------
     >>> from humocap.io import bvh
-    >>> skeleton, motion = bvh.load("walk.bvh")                   # doctest: +SKIP
-    >>> on_humanoid = retarget(motion)                            # doctest: +SKIP
-    >>> keys = keys_from_motion(on_humanoid, every=18)            # doctest: +SKIP
+    >>> skeleton, motion = bvh.load("walk.bvh")
+    >>> on_humanoid = retarget(motion)
+    >>> len(on_humanoid.skeleton), len(on_humanoid)
+    (16, 994)
+    >>> keys = keys_from_motion(on_humanoid, every=18)
+    >>> len(keys), keys.frames[:3]
+    (57, [0, 18, 36])
     """
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")
