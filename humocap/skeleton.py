@@ -21,6 +21,7 @@ Conventions (see also :mod:`humocap.rotations`):
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,6 +123,11 @@ class Skeleton:
         By default a segment runs from the joint to its first child, radius 0.
     symmetric : bool
         Whether :meth:`resized` keeps left (``l_*``) and right (``r_*``) sides equal.
+    site_names, site_joints, site_offsets : optional
+        H-Anim **sites**: named points on the segments (top of the head, finger tips,
+        heels, toes), ``site_offsets[k]`` metres in the frame of joint ``site_joints[k]``
+        (the joint whose segment carries the site).  They move with their segment when
+        it is resized.  :attr:`point_names` lists the joints, then the sites.
     """
 
     joint_names: tuple[str, ...]
@@ -134,6 +140,9 @@ class Skeleton:
     segment_ends: np.ndarray = field(default=None)  # type: ignore[assignment]
     segment_radii: np.ndarray = field(default=None)  # type: ignore[assignment]
     symmetric: bool = True
+    site_names: tuple[str, ...] = ()
+    site_joints: np.ndarray = field(default=None)  # type: ignore[assignment]
+    site_offsets: np.ndarray = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         names = tuple(str(n) for n in self.joint_names)
@@ -183,6 +192,24 @@ class Skeleton:
         set_(self, "segment_starts", _readonly(starts))
         set_(self, "segment_ends", _readonly(ends))
         set_(self, "segment_radii", _readonly(radii))
+        site_names = tuple(str(x) for x in self.site_names)
+        n_sites = len(site_names)
+        site_joints = np.zeros(0, np.intp) if self.site_joints is None else np.asarray(self.site_joints)
+        site_offsets = np.zeros((0, 3)) if self.site_offsets is None else check_array(self.site_offsets,
+                                                                                       "site_offsets", 3)
+        if site_joints.shape != (n_sites,) or site_offsets.shape != (n_sites, 3) or (
+                n_sites and (not np.issubdtype(site_joints.dtype, np.integer)
+                             or site_joints.min() < 0 or site_joints.max() >= n)):
+            raise HumocapError(f"sites: expected {n_sites} joint indices in 0..{n - 1} and offsets "
+                               f"({n_sites}, 3), got {site_joints.shape} and {site_offsets.shape}")
+        clash = sorted(set(site_names) & set(names)) or sorted({x for x in site_names if site_names.count(x) > 1})
+        if clash:
+            raise HumocapError(f"site_names: {clash[0]!r} is not unique among the joints and sites")
+        set_(self, "site_names", site_names)
+        set_(self, "site_joints", _readonly(site_joints.astype(np.intp)))
+        set_(self, "site_offsets", _readonly(site_offsets))
+        set_(self, "_fk_levels", _levels(self.parents))
+        set_(self, "_parents_list", self.parents.tolist())
 
     # --------------------------------------------------------------- construction
     @classmethod
@@ -242,6 +269,25 @@ class Skeleton:
             "l_wrist": ((0, 0, 0), (0, -w["hand"] + 0.012, 0), 0.012),
         }
 
+        # H-Anim sites (ISO/IEC 19774 feature points, X3D names with "_pt"): (joint, point in
+        # its frame, fractions of H), left side; the points lie on the drawn segments
+        ankle_y = -w["ankle_height"] / 2
+        site_table = {
+            "skull_vertex_pt": ("skullbase", (0, w["head"], 0.01)),         # top of the head
+            "sellion_pt": ("skullbase", (0, 0.070, 0.065)),                 # bridge of the nose
+            "l_tragion_pt": ("skullbase", (0.040, 0.065, 0.005)),           # the ear
+            "l_dactylion_pt": ("l_wrist", (0, -w["hand"], 0)),              # middle finger tip
+            "l_metacarpal_phalanx_2_pt": ("l_wrist", (0, -0.050, 0.018)),   # index knuckle
+            "l_calcaneus_posterior_pt": ("l_ankle", (0, ankle_y, -heel_back)),               # heel
+            "l_digit2_pt": ("l_ankle", (0, ankle_y, w["foot_length"] - heel_back)),          # toe tip
+        }
+        site_names, site_joint_names, site_offsets = [], [], []
+        for site, (joint, point) in site_table.items():
+            for mirrored in ((False, True) if site.startswith("l_") else (False,)):
+                site_names.append(("r_" + site[2:]) if mirrored else site)
+                site_joint_names.append(("r_" + joint[2:]) if mirrored and joint.startswith("l_") else joint)
+                site_offsets.append(np.array(point, float) * (np.array([-1.0, 1, 1]) if mirrored else 1) + 0.0)
+
         def side(table, name):
             m = _mirror_name(name)
             if name in table:
@@ -273,7 +319,8 @@ class Skeleton:
         orders = tuple("YXZ" if name == "HumanoidRoot" else "XYZ" for name in names)
         return cls(tuple(names), np.array(parents), np.array(offsets) * h, orders,
                    np.array(limits), tuple(seg_names), np.array(starts) * h, np.array(ends) * h,
-                   np.array(radii) * h)
+                   np.array(radii) * h, True, tuple(site_names),
+                   np.array([names.index(j) for j in site_joint_names]), np.array(site_offsets) * h)
 
     # --------------------------------------------------------------- queries
     @property
@@ -309,6 +356,33 @@ class Skeleton:
                                    f"joints (0 to {len(self.joint_names) - 1})")
             return int(joint)
         raise HumocapError(f"{name}: expected a joint name or index, got {joint!r}")
+
+    @property
+    def point_names(self) -> tuple[str, ...]:
+        """The joints, then the sites: the points a 2D target or a landmark can name."""
+        return self.joint_names + self.site_names
+
+    def point_index(self, point: int | str, name: str = "point") -> int:
+        """Index of a joint or site in :attr:`point_names`, by name or index, checked."""
+        names = self.point_names
+        if isinstance(point, str):
+            if point in names:
+                return names.index(point)
+            raise HumocapError(f"{name}: unknown joint or site {point!r}; joints are "
+                               f"{', '.join(self.joint_names)}; sites are {', '.join(self.site_names) or 'none'}")
+        if isinstance(point, (int, np.integer)) and not isinstance(point, (bool, np.bool_)) \
+                and 0 <= point < len(names):
+            return int(point)
+        raise HumocapError(f"{name}: expected a joint or site name or an index in 0..{len(names) - 1}, "
+                           f"got {point!r}")
+
+    def point_positions(self, transforms: npt.ArrayLike) -> np.ndarray:
+        """World positions (..., J + S, 3) of the joints and then the sites, from the world
+        transforms (..., J, 4, 4) of :func:`forward_kinematics`."""
+        tf = check_array(transforms, "transforms", (len(self), 4, 4))
+        sites = (np.einsum("...kab,kb->...ka", tf[..., self.site_joints, :3, :3], self.site_offsets)
+                 + tf[..., self.site_joints, :3, 3])
+        return np.concatenate([tf[..., :3, 3], sites], axis=-2)
 
     def children(self, joint: int | str) -> list[int]:
         """Indices of the joints whose parent is ``joint``."""
@@ -369,6 +443,7 @@ class Skeleton:
         """
         sym = self.symmetric if symmetric is None else bool(symmetric)
         offsets = self.offsets.copy()
+        sites = self.site_offsets.copy()
         starts, ends, radii = self.segment_starts.copy(), self.segment_ends.copy(), self.segment_radii.copy()
         if height is not None:
             if not np.isfinite(height) or height <= 0:
@@ -378,7 +453,7 @@ class Skeleton:
                 raise HumocapError("height: this skeleton has no height to scale (every segment and "
                                    "offset has zero length); size its segments with lengths= instead")
             s = float(height) / current
-            offsets, starts, ends, radii = offsets * s, starts * s, ends * s, radii * s
+            offsets, starts, ends, radii, sites = offsets * s, starts * s, ends * s, radii * s, sites * s
         wanted: dict[int, float] = {}
         for key, value in (lengths or {}).items():
             j = (self.segment_names.index(key) if key in self.segment_names and key not in self.joint_names
@@ -399,10 +474,11 @@ class Skeleton:
             s = value / current
             starts[j] *= s
             ends[j] *= s
+            sites[self.site_joints == j] *= s
             for c in self.children(j):
                 offsets[c] *= s
         return Skeleton(self.joint_names, self.parents, offsets, self.euler_orders, self.limits,
-                        self.segment_names, starts, ends, radii, sym)
+                        self.segment_names, starts, ends, radii, sym, self.site_names, self.site_joints, sites)
 
     # --------------------------------------------------------------- files
     def to_dict(self) -> dict:
@@ -418,6 +494,9 @@ class Skeleton:
                              "end": self.segment_ends[i].tolist(), "radius": float(self.segment_radii[i])}}
                 for i, (n, p) in enumerate(zip(self.joint_names, self.parents))
             ],
+            **({"sites": [{"name": n, "joint": self.joint_names[j], "offset": o.tolist()}
+                          for n, j, o in zip(self.site_names, self.site_joints, self.site_offsets)]}
+               if self.site_names else {}),
         }
 
     def __eq__(self, other: object) -> bool:
@@ -427,7 +506,8 @@ class Skeleton:
                 and self.segment_names == other.segment_names and self.symmetric == other.symmetric
                 and all(np.array_equal(getattr(self, a), getattr(other, a))
                         for a in ("parents", "offsets", "limits", "segment_starts", "segment_ends",
-                                  "segment_radii")))
+                                  "segment_radii", "site_joints", "site_offsets"))
+                and self.site_names == other.site_names)
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -437,7 +517,8 @@ class Skeleton:
 
 def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
                        rotations: npt.ArrayLike,
-                       offsets: npt.ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       offsets: npt.ArrayLike | None = None, *,
+                       out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World joint positions and transforms for poses, vectorised over frames.
 
     Parameters
@@ -450,6 +531,9 @@ def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
     offsets : array_like, shape (..., J, 3), optional
         Per-pose local joint offsets replacing ``skeleton.offsets`` (for skeletons whose
         joints also translate, e.g. BVH joints with position channels); entry 0 is unused.
+    out : (ndarray, ndarray), optional
+        Arrays of the result's shapes to write into (and return): a loop that calls this
+        many times (a solver, playback) reuses its memory instead of allocating.
 
     Returns
     -------
@@ -475,23 +559,133 @@ def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
     else:
         off = check_array(offsets, "offsets", (n, 3))
     lead = np.broadcast_shapes(q.shape[:-2], root.shape[:-1], off.shape[:-2])
-    return _fk(skeleton.parents, np.broadcast_to(root, lead + (3,)), np.broadcast_to(q, lead + (n, 4)),
-               np.broadcast_to(off, lead + (n, 3)))
+    if off.ndim > 2:
+        off = np.broadcast_to(off, lead + (n, 3))
+    if out is not None:
+        if (not isinstance(out, tuple) or len(out) != 2
+                or not all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+                           and a.flags.writeable for a in out)
+                or out[0].shape != lead + (n, 3) or out[1].shape != lead + (n, 4, 4)):
+            raise HumocapError(f"out: expected two writable C-contiguous float64 arrays of shapes "
+                               f"{lead + (n, 3)} and {lead + (n, 4, 4)}")
+    return _fk(skeleton, np.broadcast_to(root, lead + (3,)), np.broadcast_to(q, lead + (n, 4)), off, out)
 
 
-def _fk(parents: np.ndarray, root: np.ndarray, q: np.ndarray,
-        offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    local = _quat.matrix(q)                                     # (..., J, 3, 3)
-    rot = np.empty_like(local)
-    pos = np.empty(q.shape[:-1] + (3,))
-    rot[..., 0, :, :] = local[..., 0, :, :]
-    pos[..., 0, :] = root
-    for j in range(1, len(parents)):                      # one loop over joints; frames vectorised
-        p = parents[j]
-        rot[..., j, :, :] = rot[..., p, :, :] @ local[..., j, :, :]
-        pos[..., j, :] = pos[..., p, :] + (rot[..., p, :, :] @ offsets[..., j, :, None])[..., 0]
-    tf = np.zeros(q.shape[:-1] + (4, 4))
-    tf[..., :3, :3] = rot
-    tf[..., :3, 3] = pos
-    tf[..., 3, 3] = 1.0
+def _levels(parents: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The joints below the root by depth in the tree: (joints, their parents) per level."""
+    depth = np.zeros(len(parents), dtype=np.intp)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + 1
+    return tuple((np.flatnonzero(depth == d), parents[depth == d]) for d in range(1, int(depth.max(initial=0)) + 1))
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(shape: tuple[int, ...]) -> np.ndarray:
+    """A per-thread work array, reused between calls (fresh memory costs page faults that,
+    on a busy machine, take longer than the arithmetic).  Never returned to a caller."""
+    buf = getattr(_SCRATCH, "buf", None)
+    size = int(np.prod(shape))
+    if buf is None or buf.size < size:
+        buf = _SCRATCH.buf = np.empty(max(size, 1))
+    return buf[:size].reshape(shape)
+
+
+def _fk_into(levels, root: np.ndarray, q: np.ndarray, offsets: np.ndarray,
+             pos: np.ndarray, tf: np.ndarray | None) -> None:
+    """Forward kinematics of checked inputs, written into ``pos`` (N, J, 3) and ``tf``
+    (N, J, 4, 4) (or no transforms with ``tf=None``).
+
+    ``root`` (N, 3), ``q`` (N, J, 4) unit quaternions, ``offsets`` (J, 3) or (N, J, 3).
+    Joints are composed level by level of the tree (all joints of one depth at once), in
+    quaternion components on (joints of the level, N) planes: a few dozen array operations
+    in all, on arrays small enough to stay in the allocator's heap.
+    """
+    n_frames, n = q.shape[0], q.shape[1]
+    quat = q.transpose(2, 1, 0)                                         # (4, J, N) views
+    off = offsets.T[:, :, None] if offsets.ndim == 2 else offsets.transpose(2, 1, 0)
+    P = pos.transpose(2, 1, 0)
+    W = _scratch((4, n, n_frames))
+    W[:, 0] = quat[:, 0]
+    P[:, 0] = root.T
+    for js, ps in levels:
+        aw, ax, ay, az = W[:, ps]                                       # the parents' world rotations
+        bw, bx, by, bz = quat[:, js]
+        W[0, js] = aw * bw - ax * bx - ay * by - az * bz
+        W[1, js] = aw * bx + ax * bw + ay * bz - az * by
+        W[2, js] = aw * by - ax * bz + ay * bw + az * bx
+        W[3, js] = aw * bz + ax * by - ay * bx + az * bw
+        vx, vy, vz = off[:, js]
+        # the offset rotated into the world: v + 2w (u × v) + 2 u × (u × v), u = (ax, ay, az)
+        tx, ty, tz = 2 * (ay * vz - az * vy), 2 * (az * vx - ax * vz), 2 * (ax * vy - ay * vx)
+        P[0, js] = P[0, ps] + vx + aw * tx + (ay * tz - az * ty)
+        P[1, js] = P[1, ps] + vy + aw * ty + (az * tx - ax * tz)
+        P[2, js] = P[2, ps] + vz + aw * tz + (ax * ty - ay * tx)
+    if tf is None:
+        return
+    t = tf.transpose(2, 3, 1, 0)                                        # (4, 4, J, N) view
+    step = max(1, 4096 // max(n, 1))                                    # frames per block
+    for a in range(0, n_frames, step):                                  # small blocks: heap temporaries
+        w, x, y, z = W[:, :, a:a + step]
+        b = t[..., a:a + step]
+        xx, yy, zz = x * x, y * y, z * z
+        b[0, 0] = 1 - 2 * (yy + zz)
+        b[1, 1] = 1 - 2 * (xx + zz)
+        b[2, 2] = 1 - 2 * (xx + yy)
+        xy, wz = x * y, w * z
+        b[0, 1] = 2 * (xy - wz)
+        b[1, 0] = 2 * (xy + wz)
+        xz, wy = x * z, w * y
+        b[0, 2] = 2 * (xz + wy)
+        b[2, 0] = 2 * (xz - wy)
+        yz, wx = y * z, w * x
+        b[1, 2] = 2 * (yz - wx)
+        b[2, 1] = 2 * (yz + wx)
+    t[:3, 3] = P
+    t[3, :3] = 0.0
+    t[3, 3] = 1.0
+
+
+def _fk_one(parents: list[int], root: list[float], q: list[list[float]], offsets: list[list[float]],
+            pos: np.ndarray, tf: np.ndarray) -> None:
+    """:func:`_fk_into` for one pose, on Python floats: a slider move poses one frame, and
+    for one frame a few hundred float operations beat a few hundred array operations."""
+    n = len(q)
+    wq: list[tuple[float, float, float, float]] = [tuple(q[0])]  # type: ignore[list-item]
+    p_out: list[tuple[float, float, float]] = [tuple(root)]      # type: ignore[list-item]
+    for j in range(1, n):
+        aw, ax, ay, az = wq[parents[j]]
+        bw, bx, by, bz = q[j]
+        wq.append((aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                   aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw))
+        vx, vy, vz = offsets[j]
+        tx, ty, tz = 2 * (ay * vz - az * vy), 2 * (az * vx - ax * vz), 2 * (ax * vy - ay * vx)
+        px, py, pz = p_out[parents[j]]
+        p_out.append((px + vx + aw * tx + (ay * tz - az * ty), py + vy + aw * ty + (az * tx - ax * tz),
+                      pz + vz + aw * tz + (ax * ty - ay * tx)))
+    rows = []
+    for (w, x, y, z), (px, py, pz) in zip(wq, p_out):
+        rows.append(((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y), px),
+                     (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x), py),
+                     (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y), pz),
+                     (0.0, 0.0, 0.0, 1.0)))
+    tf[...] = rows
+    pos[...] = p_out
+
+
+def _fk(skeleton: Skeleton, root: np.ndarray, q: np.ndarray, offsets: np.ndarray,
+        out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (..., J, 3) and transforms (..., J, 4, 4) for checked, broadcast inputs."""
+    lead, n = q.shape[:-2], q.shape[-2]
+    if out is None:
+        pos, tf = np.empty(lead + (n, 3)), np.empty(lead + (n, 4, 4))
+    else:
+        pos, tf = out
+    if not lead and offsets.ndim == 2:
+        _fk_one(skeleton.__dict__["_parents_list"], root.tolist(), q.tolist(), offsets.tolist(), pos, tf)
+        return pos, tf
+    off = offsets if offsets.ndim == 2 else offsets.reshape(-1, n, 3)
+    _fk_into(skeleton.__dict__["_fk_levels"], root.reshape(-1, 3), q.reshape(-1, n, 4), off,
+             pos.reshape(-1, n, 3), tf.reshape(-1, n, 4, 4))
     return pos, tf
