@@ -380,8 +380,8 @@ class Skeleton:
         """World positions (..., J + S, 3) of the joints and then the sites, from the world
         transforms (..., J, 4, 4) of :func:`forward_kinematics`."""
         tf = check_array(transforms, "transforms", (len(self), 4, 4))
-        sites = (np.einsum("...kab,kb->...ka", tf[..., self.site_joints, :3, :3], self.site_offsets)
-                 + tf[..., self.site_joints, :3, 3])
+        carriers = tf[..., self.site_joints, :, :]                       # (..., S, 4, 4)
+        sites = np.einsum("...kab,kb->...ka", carriers[..., :3, :3], self.site_offsets) + carriers[..., :3, 3]
         return np.concatenate([tf[..., :3, 3], sites], axis=-2)
 
     def children(self, joint: int | str) -> list[int]:

@@ -223,3 +223,68 @@ def test_resizing_a_skeleton_without_height_is_a_clear_error():
     flat = Skeleton(sk.joint_names, sk.parents, np.zeros_like(sk.offsets), sk.euler_orders, sk.limits)
     with pytest.raises(HumocapError, match="no height to scale"):
         flat.resized(1.8)
+
+
+def test_humanoid_sites_sit_on_their_segments():
+    sk = Skeleton.humanoid(1.80)
+    assert len(sk.site_names) == 12 and sk.point_names == sk.joint_names + sk.site_names
+    _, tf = forward_kinematics(sk, sk.offsets[0], np.tile([1.0, 0, 0, 0], (len(sk), 1)))
+    pts = dict(zip(sk.point_names, sk.point_positions(tf)))
+    np.testing.assert_allclose(pts["skull_vertex_pt"][1], 1.80, atol=1e-12)     # the crown is the height
+    assert pts["sellion_pt"][2] > 0.08 and 1.6 < pts["sellion_pt"][1] < 1.7       # the face looks +Z
+    for side, x in (("l", 1), ("r", -1)):
+        assert np.sign(pts[f"{side}_tragion_pt"][0]) == x                      # left is +X
+        heel, toe, ankle = pts[f"{side}_calcaneus_posterior_pt"], pts[f"{side}_digit2_pt"], pts[f"{side}_ankle"]
+        assert heel[2] < ankle[2] < toe[2] and heel[1] < ankle[1]                # heel behind, toes in front
+        # a finger tip is one hand length (0.108 H, Winter) below the wrist in the rest pose
+        np.testing.assert_allclose(pts[f"{side}_wrist"][1] - pts[f"{side}_dactylion_pt"][1], 0.108 * 1.80)
+    assert sk.mirror("l_ankle") == sk.index("r_ankle")
+
+
+def test_sites_follow_their_joints_and_are_resized_with_their_segments():
+    sk = Skeleton.humanoid()
+    rng = np.random.default_rng(3)
+    q = random_quats(rng, 5, len(sk))
+    _, tf = forward_kinematics(sk, rng.normal(size=(5, 3)), q)
+    pts = sk.point_positions(tf)
+    k = sk.site_names.index("l_dactylion_pt")
+    j = sk.site_joints[k]
+    expect = np.einsum("fab,b->fa", tf[:, j, :3, :3], sk.site_offsets[k]) + tf[:, j, :3, 3]
+    np.testing.assert_allclose(pts[:, len(sk) + k], expect, atol=1e-12)
+    # a longer hand moves the finger tip; the heel stays
+    longer = sk.resized(lengths={"l_wrist": sk.segment_length("l_wrist") * 1.5})
+    a = sk.site_offsets[sk.site_names.index("l_dactylion_pt")]
+    b = longer.site_offsets[longer.site_names.index("l_dactylion_pt")]
+    np.testing.assert_allclose(b, a * 1.5)
+    np.testing.assert_allclose(longer.site_offsets[longer.site_names.index("r_dactylion_pt")], b * [-1, 1, 1])
+    np.testing.assert_array_equal(longer.site_offsets[sk.site_names.index("l_digit2_pt")],
+                                  sk.site_offsets[sk.site_names.index("l_digit2_pt")])
+    np.testing.assert_allclose(sk.resized(2 * sk.height).site_offsets, 2 * sk.site_offsets)
+    assert sk.point_index("l_digit2_pt") == len(sk) + sk.site_names.index("l_digit2_pt")
+    with pytest.raises(HumocapError, match="unknown joint or site 'nose'"):
+        sk.point_index("nose")
+
+
+def test_forward_kinematics_writes_into_given_arrays_and_matches_a_matrix_chain():
+    sk = Skeleton.humanoid()
+    rng = np.random.default_rng(5)
+    q = random_quats(rng, 7, len(sk))
+    root = rng.normal(size=(7, 3))
+    out = (np.empty((7, len(sk), 3)), np.empty((7, len(sk), 4, 4)))
+    pos, tf = forward_kinematics(sk, root, q, out=out)
+    assert pos is out[0] and tf is out[1]
+    # reference: the convention T_i = T_parent · Translate(offset_i) · R(q_i), with scipy matrices
+    for f in (0, 6):
+        T = []
+        for j, p in enumerate(sk.parents):
+            local = np.eye(4)
+            local[:3, :3] = Rotation.from_quat(q[f, j][[1, 2, 3, 0]]).as_matrix()
+            local[:3, 3] = root[f] if p < 0 else sk.offsets[j]
+            T.append(local if p < 0 else T[p] @ local)
+        np.testing.assert_allclose(tf[f], np.array(T), atol=1e-12)
+        np.testing.assert_allclose(pos[f], np.array(T)[:, :3, 3], atol=1e-12)
+    # one pose takes the scalar path: the same numbers
+    one = forward_kinematics(sk, root[3], q[3])
+    np.testing.assert_allclose(one[1], tf[3], atol=1e-14)
+    with pytest.raises(HumocapError, match="out"):
+        forward_kinematics(sk, root, q, out=(np.empty((7, 16, 3)), np.empty((7, 16, 4))))
