@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +33,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import HumocapError
+from .io.files import atomic_write_text
 from .motion import Motion
 from .rotations import matrix_from_quat, quat_from_euler, quat_from_rotvec
 from .skeleton import Skeleton, forward_kinematics
@@ -447,17 +447,6 @@ def _metadata() -> dict:
             "fps": DEMO_FPS, "n_frames": DEMO_FRAMES}
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def demo_video(path: str | os.PathLike | None = None) -> Path:
     """The demo clip: generated on first use (a few seconds), then read from the cache.
 
@@ -494,13 +483,6 @@ def demo_video(path: str | os.PathLike | None = None) -> Path:
     except (OSError, ValueError):
         pass
     video.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=video.parent, prefix=f".{video.stem}.", suffix=".mp4")
-    os.close(fd)
-    try:
-        write_video(tmp, _frames(demo_truth()), DEMO_FPS)
-        os.replace(tmp, video)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _atomic_write_text(meta_path, json.dumps(meta, indent=1) + "\n")
+    write_video(video, _frames(demo_truth()), DEMO_FPS)            # atomic: a temporary file renamed
+    atomic_write_text(meta_path, json.dumps(meta, indent=1) + "\n")
     return video

@@ -99,6 +99,10 @@ def test_truth_cameras_shake_a_little_about_a_fixed_centre():
     assert uv[-1, :, 0].mean() - uv[0, :, 0].mean() > 0.5 * DEMO_SIZE[0]   # across the view
 
 
+def _must_not_render(*args, **kwargs):
+    raise AssertionError("the cached demo clip was rendered again")
+
+
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
     """The demo clip made once in a fresh cache folder, and how long that took."""
@@ -113,7 +117,7 @@ def generated(tmp_path_factory):
 def test_demo_video_is_a_readable_clip_of_the_documented_size(generated):
     cache, path, seconds = generated
     assert path == cache / "humocap" / "demo-walk-v1.mp4"
-    assert seconds < 60, f"making the demo clip took {seconds:.1f} s"
+    assert seconds < 600, f"making the demo clip took {seconds:.1f} s (a hang guard; its speed is benchmarked)"
     assert sorted(p.name for p in path.parent.iterdir()) == ["demo-walk-v1.json", "demo-walk-v1.mp4"]
     truth = demo_truth()
     with VideoSource(path) as video:
@@ -134,9 +138,10 @@ def test_demo_video_is_cached_and_made_again_when_missing_or_stale(generated, mo
     cache, path, _ = generated
     monkeypatch.setenv("XDG_CACHE_HOME", str(cache))
     stamp = path.stat().st_mtime_ns
-    t = time.perf_counter()
-    assert demo_video() == path
-    assert time.perf_counter() - t < 0.5 and path.stat().st_mtime_ns == stamp
+    with monkeypatch.context() as m:                              # reopening renders nothing
+        m.setattr(demo, "_frames", _must_not_render)
+        assert demo_video() == path
+    assert path.stat().st_mtime_ns == stamp
 
     made = []
 
