@@ -1,5 +1,8 @@
 """humocap.flow: camera and body motion from optical flow, and candidate key frames.
 
+The decisions (humocap.flow.suggest) are also tested alone, on profiles made of numbers
+whose candidates are worked out by hand below.
+
 Synthetic clips (written with humocap.video.write_video) have a known truth: a textured
 square that is still, moves, then stops; a pan of the whole picture; a zoom and a roll.
 The demo clip's truth (demo_truth) gives its camera shake exactly.  Real footage comes
@@ -11,6 +14,8 @@ from __future__ import annotations
 import itertools
 import json
 import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -25,13 +30,13 @@ from humocap.flow import (
     KeyCandidate,
     MotionProfile,
     contact_sheet,
+    contact_sheet_png,
     find_video_keys,
-    key_picker,
     motion_profile,
-    plot_profile,
     suggest_video_keys,
     thumbnails,
 )
+from humocap.flow.suggest import DEFAULTS, decision_signals
 from humocap.video import VideoSource, write_video
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -336,6 +341,129 @@ def test_camera_jitter_is_not_drift():
     assert abs(keys[1].frame - 99) <= 5 and "tilt up" in keys[1].reason
 
 
+# ----------------------------------------------------------------------------- decisions alone
+# Profiles made of numbers (25 fps, noise 0.5 px/s), with the candidates worked out by hand
+# from the rules in humocap.flow.suggest:
+#
+# * the body threshold is max(motion_on, 3 x noise) = max(12, 1.5) = 12 px/s, the off level
+#   half of it, 6 px/s;
+# * the body speed is smoothed by a Gaussian of sigma 0.06 s = 1.5 entries: a step from 0.5 to
+#   v at entry s reads 0.5 + (v - 0.5) Phi((k - s + 0.5) / 1.5), so it passes 6 px/s about 2
+#   entries early (v = 60: Phi >= 5.5 / 59.5 at k >= s - 2.49, i.e. k = s - 2; v = 90: at
+#   k >= s - 2.81) and as late after a fall; a segment's edges then move inwards, by at most
+#   3 entries, to where the unsmoothed speed itself passes 6 px/s: exactly s and the last
+#   moving entry e;
+# * entry k is the motion from frame k - 1 to frame k, so a movement on entries s..e starts
+#   after frame s - 1 (the last still frame) and stops at frame e (the first still one);
+# * the score of a start or stop is 1 - threshold / peak.
+def boxes_of(n: int, *moves: tuple[int, int, float]) -> np.ndarray:
+    """Body speed 0.5 px/s, and v px/s on entries s..e (inclusive) for each (s, e, v)."""
+    body = np.full(n, 0.5)
+    for s, e, v in moves:
+        body[s:e + 1] = v
+    return body
+
+
+def test_the_suggest_module_needs_neither_opencv_nor_the_video_code():
+    code = ("import sys, humocap.flow.suggest, humocap.flow.types; "
+            "print('cv2' in sys.modules, 'humocap.video' in sys.modules, "
+            "'humocap.flow.measure' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False", "False"]
+
+
+def test_one_movement_by_hand():
+    """Moving at 60 px/s on entries 30..59: still up to frame 29, still again from frame 59."""
+    keys = suggest_video_keys(made_profile(boxes_of(90, (30, 59, 60.0))))
+    assert [(k.frame, k.kind) for k in keys] == [(0, "first"), (29, "motion_start"),
+                                                  (59, "motion_stop"), (89, "last")]
+    assert keys[1].score == pytest.approx(1 - 12 / 60, abs=1e-6)
+    assert keys[2].score == pytest.approx(1 - 12 / 60, abs=1e-6)
+    assert "peaks at 60 px/s (threshold 12)" in keys[1].reason
+    assert "after 1.16 s" in keys[1].reason and "at 2.36 s" in keys[2].reason   # 29/25, 59/25
+    assert "body still" in keys[0].reason and "body still" in keys[-1].reason
+    sig = decision_signals(made_profile(boxes_of(90, (30, 59, 60.0))))
+    assert [seg[:2] for seg in sig.body_segments] == [(30, 59)]
+    assert sig.camera_segments == []
+    np.testing.assert_allclose(sig.body_on, 12.0)
+
+
+def test_a_noisy_flow_raises_the_threshold_by_hand():
+    """Noise 5 px/s: the threshold is 3 x 5 = 15 px/s, so a 14 px/s movement is not one
+    (it is one at the default noise, where the threshold is 12)."""
+    body = boxes_of(90, (30, 59, 14.0))
+    assert [k.kind for k in suggest_video_keys(made_profile(body, noise=np.full(90, 5.0)))] == \
+        ["first", "last"]
+    np.testing.assert_allclose(decision_signals(made_profile(body, noise=np.full(90, 5.0))).body_on,
+                               15.0)
+    assert [k.kind for k in suggest_video_keys(made_profile(body))] == \
+        ["first", "motion_start", "motion_stop", "last"]
+
+
+def test_close_candidates_merge_into_the_stronger_by_hand():
+    """60 px/s on entries 30..59, 90 px/s on 72..99, 130 entries.  The candidates are frames
+    0, 29 (start, score 0.8), 59 (stop, 0.8), 71 (start, 1 - 12/90), 99 (stop, 1 - 12/90)
+    and 129.  With min_gap_s = 0.6 (15 frames) only 59 and 71 are too close: both are starts
+    and stops (priority 2) and 71 scores higher, so 71 stays and names 59."""
+    body = boxes_of(130, (30, 59, 60.0), (72, 99, 90.0))
+    expected = [(0, "first"), (29, "motion_start"), (59, "motion_stop"), (71, "motion_start"),
+                (99, "motion_stop"), (129, "last")]
+    assert [(k.frame, k.kind) for k in suggest_video_keys(made_profile(body))] == expected
+    keys = suggest_video_keys(made_profile(body), min_gap_s=0.6)
+    del expected[2]
+    assert [(k.frame, k.kind) for k in keys] == expected
+    assert keys[2].score == pytest.approx(1 - 12 / 90, abs=1e-6)
+    assert keys[2].reason.endswith("[also near: motion_stop at 59]")
+    assert "also near" not in keys[1].reason + keys[3].reason
+
+
+def test_a_pause_shorter_than_min_still_does_not_split_a_movement_by_hand():
+    """60 px/s on entries 30..49 and 58..70, 100 entries.  The smoothed speed is below the
+    off level (6 px/s) on the 4 entries 52..55 only (entry 51 reads 0.5 + 59.5 Phi(-1) = 9.9,
+    entry 52 0.5 + 59.5 Phi(-1.67) = 3.3), fewer than min_still_s = 0.2 s = 5 entries: one
+    movement, from frame 29 to 70, which slows down to 0.5 + 59.5 (Phi(-2.33) + Phi(-3)) =
+    1.2 px/s at entry 53 (the speed at a frame is the mean of the entries either side, so
+    the slowest frame is 53, between the two equally slow entries 53 and 54): an extreme of
+    score 1 - 1.2 / 60.  With min_still_s = 0 the pause splits it: a stop at frame 49 (the
+    last moving entry) and a start after frame 57, 8 frames apart (min_gap 7.5)."""
+    body = boxes_of(100, (30, 49, 60.0), (58, 70, 60.0))
+    keys = suggest_video_keys(made_profile(body))
+    assert [(k.frame, k.kind) for k in keys] == \
+        [(0, "first"), (29, "motion_start"), (53, "extreme"), (70, "motion_stop"), (99, "last")]
+    assert keys[2].score == pytest.approx(1 - 1.165 / 60, abs=0.005)
+    keys = suggest_video_keys(made_profile(body), min_still_s=0, extremes=False)
+    assert [(k.frame, k.kind) for k in keys] == \
+        [(0, "first"), (29, "motion_start"), (49, "motion_stop"), (57, "motion_start"),
+         (70, "motion_stop"), (99, "last")]
+
+
+def test_a_pan_by_hand():
+    """The picture moves left at 40 px/s on entries 50..99 of 150: a pan right.  The drift is
+    the shift smoothed over sigma 0.15 s = 3.75 entries (above the 10 px/s off level from
+    about entry 47 to 102), its edges moved in (by at most 8 entries) to where the camera speed
+    itself passes 10 px/s: 50 and 99.  Score 1 - 20 / 40."""
+    shift = np.zeros((150, 2))
+    shift[50:100, 0] = -40.0
+    keys = suggest_video_keys(made_profile(np.ones(150), shift=shift))
+    assert [(k.frame, k.kind) for k in keys] == [(0, "first"), (49, "camera_start"),
+                                                  (99, "camera_stop"), (149, "last")]
+    assert all("pan right" in k.reason for k in keys[1:3])
+    assert keys[1].score == pytest.approx(0.5, abs=1e-6)
+    assert "camera still" in keys[0].reason
+
+
+def test_decision_signals_refuses_what_it_does_not_know():
+    p = made_profile(np.ones(20))
+    assert set(DEFAULTS) == {"motion_on", "noise_factor", "camera_on", "off_ratio", "smooth_s",
+                             "camera_smooth_s", "min_move_s", "min_still_s"}
+    with pytest.raises(HumocapError, match="motion_onn"):
+        decision_signals(p, motion_onn=3)
+    with pytest.raises(HumocapError, match="smooth_s: expected a number >= 0"):
+        decision_signals(p, smooth_s=-1)
+    with pytest.raises(HumocapError, match="profile: expected a MotionProfile"):
+        decision_signals(np.ones(20))
+
+
 # ----------------------------------------------------------------------------- pictures
 def test_thumbnails_keep_order_and_aspect(clips):
     with VideoSource(clips["square"]) as src:
@@ -366,17 +494,42 @@ def test_contact_sheet_labels_and_colours(profiles, clips):
         contact_sheet(clips["square"], [])
 
 
+def test_contact_sheet_png_is_the_sheet(clips):
+    png = contact_sheet_png(clips["square"], [0, 10], columns=2)
+    assert png[:4] == b"\x89PNG"
+    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR),
+                           cv2.COLOR_BGR2RGB)
+    assert np.array_equal(decoded, contact_sheet(clips["square"], [0, 10], columns=2))
+
+
 def test_plot_profile(profiles):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from humocap.plots import plot_profile
+
     p = profiles["square"]
-    fig = plot_profile(p, suggest_video_keys(p), motion_on=20)
-    assert len(fig.axes) == 2
+    keys = suggest_video_keys(p)
+    fig = plot_profile(p, keys, motion_on=20)
+    body, camera = fig.axes
+    lines = {line.get_label(): line for line in body.lines}
+    # the threshold drawn is the one decided on: max(motion_on, 3 x smoothed noise)
+    sig = decision_signals(p, motion_on=20)
+    np.testing.assert_array_equal(lines["threshold"].get_ydata(), sig.body_on)
+    assert np.all(sig.body_on >= 20)
+    # one vertical line per candidate in each panel, at its frame
+    verticals = [line.get_xdata()[0] for line in camera.lines if line.get_label().startswith("_")]
+    assert sorted(verticals) == [k.frame for k in keys]
     plt.close(fig)
-    with pytest.raises(HumocapError):
+    with pytest.raises(HumocapError, match="wrong"):
         plot_profile(p, wrong=1)
+    with pytest.raises(HumocapError, match="off_ratio"):
+        plot_profile(p, off_ratio=2)
+    # the old name still works for one release, with a warning
+    import humocap.flow
+    with pytest.warns(DeprecationWarning, match="humocap.plots.plot_profile"):
+        assert humocap.flow.plot_profile is plot_profile
 
 
 def crowd_frames():
@@ -481,6 +634,8 @@ def test_suggested_key_frames_are_saved_with_the_session_and_reopened(clips, tmp
 
 
 def test_key_picker_moves_the_editor(clips):
+    from humocap.widgets.picker import key_picker
+
     class Editor:
         def __init__(self, video):
             self.video, self.visited = video, []
@@ -505,6 +660,9 @@ def test_key_picker_moves_the_editor(clips):
         assert editor.visited[-1] == 7 and "&lt;test&gt;" in given.children[1].value
     with pytest.raises(HumocapError):
         key_picker(object())
+    import humocap.flow
+    with pytest.warns(DeprecationWarning, match="humocap.widgets.picker.key_picker"):
+        assert humocap.flow.key_picker is key_picker
 
 
 # ----------------------------------------------------------------------------- demo clip

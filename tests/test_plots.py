@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import warnings
+from pathlib import Path
 
 import matplotlib
 
@@ -17,8 +19,11 @@ import pytest  # noqa: E402
 import humocap.plots as hp  # noqa: E402
 from humocap import HumocapError, KeyframeSet, Pose, Skeleton  # noqa: E402
 from humocap.interpolation import METHODS  # noqa: E402
-from humocap.plots import _continuous_euler  # noqa: E402
+from humocap.plots.trajectories import _continuous_euler  # noqa: E402
 from humocap.rotations import EULER_ORDERS, quat_angle, quat_from_axis_angle, quat_from_euler  # noqa: E402
+from humocap.study import ClipResult, ClipStudy, MethodResult, StudyResult  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FPS = 24.0
 
@@ -60,6 +65,25 @@ def test_import_humocap_leaves_plots_and_matplotlib_unloaded():
     code = "import sys, humocap; print('humocap.plots' in sys.modules, 'matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_flow_and_study_draw_nothing_until_asked():
+    code = ("import sys, humocap.flow, humocap.study; humocap.flow.contact_sheet; "
+            "print('humocap.plots' in sys.modules, 'matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_matplotlib_is_imported_only_in_the_plots_package():
+    importers = set()
+    for path in (ROOT / "humocap").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            if any(n == "matplotlib" or n.startswith("matplotlib.") for n in names):
+                importers.add(path.relative_to(ROOT / "humocap").parts[0])
+    assert importers == {"plots"}
 
 
 # ----------------------------------------------------------------------------- teaching numbers
@@ -330,3 +354,40 @@ def test_trajectories_hold_every_label(elbow):
     for q in tr.quats.values():
         assert q.shape == (49, 4)
         assert quat_angle(q[48], elbow[48].rotations[11]) < 1e-9
+
+
+# ----------------------------------------------------------------------------- the study's figure
+def study_result(clips: list[tuple[str, float, dict[int, dict[str, float]]]]) -> StudyResult:
+    """A StudyResult with given mean errors: per clip (name, fps, {N: {method: mean}});
+    the worst error is 10 times the mean."""
+    out = []
+    for name, fps, by in clips:
+        cs = ClipStudy(name, f"{name}.bvh", fps, 100, 3, ())
+        for n, means in by.items():
+            ms = {m: MethodResult(m, x, 5 * x, 10 * x, "j1", 0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                  for m, x in means.items()}
+            cs.by_every[n] = ClipResult(name, fps, 100, 3, n, 100 // n + 1, (), 0.0, ms)
+        out.append(cs)
+    return StudyResult(out, (6, 18), ("slerp", "euler"), (), None, True, headline_every=18)
+
+
+def test_plot_error_vs_n_draws_one_panel_per_clip_and_one_line_per_method():
+    result = study_result([("walk", 120.0, {6: {"slerp": 1.0, "euler": 2.0}, 18: {"slerp": 3.0, "euler": 4.5}}),
+                           ("walk@30fps", 30.0, {6: {"slerp": 5.0, "euler": 6.0}, 18: {"slerp": 7.0, "euler": 8.0}}),
+                           ("cart", 119.88, {6: {"slerp": 0.5, "euler": 0.25}, 18: {"slerp": 1.5, "euler": 2.5}}),
+                           ("dab", 30.0, {6: {"slerp": 9.0, "euler": 9.5}, 18: {"slerp": 10.0, "euler": 11.0}})])
+    fig = hp.plot_error_vs_n(result, "max_rot_deg")
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(fig.axes) == 6 and len(shown) == 4                    # 2 rows of 3, two hidden
+    assert [ax.get_title() for ax in shown] == ["walk (120 fps)", "walk@30fps (30 fps)",
+                                                "cart (119.88 fps)", "dab (30 fps)"]
+    walk = {line.get_label(): list(line.get_ydata()) for line in shown[0].lines
+            if not line.get_label().startswith("_")}
+    assert walk == {"slerp": [10.0, 30.0], "euler": [20.0, 45.0]}     # max = 10 x mean
+    assert list(shown[0].lines[0].get_xdata()) == [6, 18]
+    grey = [line for line in shown[0].lines if line.get_label().startswith("_")]
+    assert [list(g.get_xdata()) for g in grey] == [[18, 18]]          # the headline N
+    assert shown[0].get_ylabel() == "max rot deg"
+    one = hp.plot_error_vs_n(result, clips=["dab"])
+    assert [ax.get_title() for ax in one.axes if ax.get_visible()] == ["dab (30 fps)"]
+    assert [list(line.get_ydata()) for line in one.axes[0].lines[:2]] == [[9.0, 10.0], [9.5, 11.0]]

@@ -1,8 +1,9 @@
 """The key-frame study: exact numbers on a synthetic motion, resampling, the real clips,
-the process pool, the markdown and the command line."""
+the process pool, the markdown (its frame-rate groups and credits) and the command line."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import subprocess
 import sys
@@ -12,16 +13,18 @@ import numpy as np
 import pytest
 
 import humocap
-from humocap.errors import HumocapError
+from humocap.errors import FileFormatError, HumocapError
 from humocap.interpolation import METHODS
 from humocap.rotations import quat_angle, quat_from_axis_angle
 from humocap.study import (
     ClipResult,
+    build_parser,
     conclusion,
     glitch_joints,
     load_clip,
     main,
-    plot_error_vs_n,
+    rate_groups,
+    read_credits,
     resample,
     rms_angular_acceleration,
     run_study,
@@ -31,6 +34,7 @@ from humocap.study import (
 )
 
 BVH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh"
+MANIFEST = BVH.parent / "MANIFEST.md"
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -210,14 +214,17 @@ def small_study():
 
 
 def test_the_markdown_has_the_tables_the_settings_the_credits_and_a_conclusion(small_study):
-    text = to_markdown(small_study)
+    text = to_markdown(small_study, credits=read_credits(MANIFEST))
     for heading in ("## Conclusion", "## At N = 18", "## `suggest_keys` vs uniform spacing",
                     "## Per clip", "## Settings", "## Data"):
         assert heading in text
     assert "| clip | fps | frames | keys | euler | axis_angle | nlerp | slerp | spline |" in text
     assert "cmu_131_03_hop@30fps" in text                   # the resampled version is studied
-    assert "CMU Graphics Lab Motion Capture Database" in text
-    assert "MIT" in text
+    # the credits as the manifest gives them (licence; from where)
+    assert "| cmu_131_03_hop | CMU database; from yuki-koyama/bvh11 @ c9072174 : resources/131_03.bvh |" in text
+    assert "| ad_cmu1_jumping_jacks_30fps | MIT; CMU skeleton; from facebookresearch/AnimatedDrawings" in text
+    assert "mocap.cs.cmu.edu" in text                       # the CMU database's acknowledgement
+    assert "Clips marked @30fps are resampled from ~120 fps." in text
     assert "RThumb of cmu_131_03_hop" in text               # the glitch is said, not hidden
     r = small_study.clips[0].by_every[18]["slerp"]
     assert f"{r.mean_rot_deg:.2f} / {r.max_rot_deg:.1f}" in text
@@ -254,14 +261,75 @@ def test_the_conclusion_follows_the_numbers_not_the_claim(small_study):
     assert "is enough for these motions" in conclusion(tiny)
 
 
-def test_the_plot_is_a_figure_and_matplotlib_is_not_imported_with_the_module(small_study):
-    fig = plot_error_vs_n(small_study, "max_rot_deg")
-    assert len([ax for ax in fig.axes if ax.get_visible()]) == len(small_study.clips)
+def test_the_markdown_credits_only_what_it_is_given(small_study):
+    text = to_markdown(small_study)
+    data = text.split("## Data", 1)[1]
+    assert data.count("see the data manifest") == 2          # two files, no credits given
+    assert "mocap.cs.cmu.edu" not in data and "CMU" not in data
+    text = to_markdown(small_study, credits={"cmu_131_03_hop": "a | b; CMU Graphics Lab Motion "
+                                             "Capture Database"})
+    data = text.split("## Data", 1)[1]
+    assert "| cmu_131_03_hop | a \\| b; CMU Graphics Lab Motion Capture Database |" in data
+    assert "| ad_cmu1_jumping_jacks_30fps | see the data manifest |" in data
+    assert "mocap.cs.cmu.edu" in data
+
+
+def test_credits_are_read_from_a_manifest(tmp_path):
+    path = tmp_path / "MANIFEST.md"
+    path.write_text("# Data\n\n## bvh\n| file | source (repo @ commit) | licence | what |\n"
+                    "|---|---|---|---|\n| walk.bvh | someone/repo @ 123 : a.bvh | MIT | a walk |\n"
+                    "| b.jpg, c.jpg | x | y | two |\n\nText | with a bar.\n\n"
+                    "| file | source | license |\n|---|---|---|\n| hop.bvh | lab | CC BY 4.0 |\n",
+                    encoding="utf-8")
+    assert read_credits(path) == {"walk.bvh": "MIT; from someone/repo @ 123 : a.bvh",
+                                  "hop.bvh": "CC BY 4.0; from lab"}
+    path.write_text("# Data\n\n| name | origin |\n|---|---|\n| a | b |\n", encoding="utf-8")
+    with pytest.raises(FileFormatError, match=r"MANIFEST\.md: expected a markdown table"):
+        read_credits(path)
+    path.write_text("| file | source | licence |\n|---|---|---|\n| a.bvh | b |\n", encoding="utf-8")
+    with pytest.raises(FileFormatError, match=r"MANIFEST\.md, line 3: expected 3 cells"):
+        read_credits(path)
+    with pytest.raises(FileNotFoundError):
+        read_credits(tmp_path / "missing.md")
+    # the real manifest credits every clip of the study
+    credits = read_credits(MANIFEST)
+    assert {p.name for p in BVH.glob("*.bvh")} <= set(credits)
+
+
+def _at_rates(result, fast: float, slow: float):
+    """A copy of a study result with its ~120 fps clips at ``fast`` and ~30 fps ones at
+    ``slow`` (and ``resample_fps=slow``)."""
+    clips = [dataclasses.replace(c, fps=fast if c.fps > 100 else slow) for c in result.clips]
+    return dataclasses.replace(result, clips=clips, resample_fps=slow)
+
+
+def test_clips_are_grouped_by_their_own_frame_rate(small_study):
+    groups = rate_groups(small_study)
+    assert list(groups) == [120.0, 30.0]
+    assert [c.name for c in groups[120.0]] == ["cmu_131_03_hop"]
+    assert [c.name for c in groups[30.0]] == ["ad_cmu1_jumping_jacks_30fps", "cmu_131_03_hop@30fps"]
+    # rates within 1% are one group, named after its most common rate (the fastest on a tie)
+    near = dataclasses.replace(small_study, clips=[dataclasses.replace(c, fps=29.97) if c.resampled
+                                                   else c for c in small_study.clips])
+    assert {r: [c.name for c in cs] for r, cs in rate_groups(near).items()} == {
+        120.0: ["cmu_131_03_hop"], 30.0: ["ad_cmu1_jumping_jacks_30fps", "cmu_131_03_hop@30fps"]}
+    # the conclusion speaks of the rates the clips have, not of 120 and 30
+    text = conclusion(_at_rates(small_study, 60.0, 24.0))
+    assert "On the 1 clips at 60 fps" in text and "on the 2 clips at 24 fps (native or resampled)" in text
+    assert f"{18 / 24:.1f} s between keys" in text and "120 fps" not in text and "30 fps" not in text
+    md = to_markdown(_at_rates(small_study, 60.0, 24.0))
+    assert "Clips marked @24fps are resampled from ~60 fps." in md
+
+
+def test_the_old_plot_name_still_works_and_the_study_imports_no_matplotlib(small_study):
     out = subprocess.run([sys.executable, "-c", ("import sys, humocap.study, humocap.advice; "
                           "print('matplotlib' in sys.modules)")], capture_output=True, text=True,
                          check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"
-
+    import humocap.study
+    with pytest.warns(DeprecationWarning, match="humocap.plots.plot_error_vs_n"):
+        fig = humocap.study.plot_error_vs_n(small_study, "max_rot_deg")
+    assert len([ax for ax in fig.axes if ax.get_visible()]) == len(small_study.clips)
 
 def test_main_prints_a_line_per_clip_and_writes_the_markdown(tmp_path, capsys):
     out = tmp_path / "study.md"
@@ -277,6 +345,31 @@ def test_main_prints_a_line_per_clip_and_writes_the_markdown(tmp_path, capsys):
     assert text.startswith("# Key-frame study")
     assert "## Conclusion" in text and "N = 18" in text
     assert "Key spacings N: 6, 12, 18 frames" in text     # the headline N is always studied
+    # the credits come from the manifest found above the clips' folder
+    data = text.split("## Data", 1)[1]
+    assert "| ad_cartwheel_clean | repository MIT; origin of the capture not documented; from " \
+           "facebookresearch/AnimatedDrawings @ bbe02ed9" in data
+    assert "see the data manifest" not in data and "mocap.cs.cmu.edu" not in data
+
+
+def test_the_study_is_a_sub_command_too(tmp_path, capsys):
+    """How the humocap command can take it in: build_parser(subparsers), then run_from_args."""
+    parser = argparse.ArgumentParser(prog="humocap")
+    build_parser(parser.add_subparsers(dest="command"))
+    manifest = tmp_path / "credits.md"
+    manifest.write_text("| file | source | licence |\n|---|---|---|\n"
+                        "| ad_cmu1_jumping_jacks_30fps.bvh | a lab | CC0 |\n", encoding="utf-8")
+    out = tmp_path / "study.md"
+    argv = [str(BVH / "ad_cmu1_jumping_jacks_30fps.bvh"), "--everys", "18", "--bounds", "",
+            "--methods", "slerp", "--workers", "1", "--manifest", str(manifest), "--out", str(out)]
+    args = parser.parse_args(["study", *argv])
+    assert args.command == "study" and args.everys == (18,) and args.bounds == ()
+    assert args.run(args, argv) == 0
+    text = out.read_text(encoding="utf-8")
+    assert "| ad_cmu1_jumping_jacks_30fps | CC0; from a lab |" in text
+    assert text.splitlines()[2].startswith("Generated by `humocap study ad_cmu1_jumping_jacks_30fps.bvh "
+                                           "--everys 18 --bounds  --methods slerp")
+    assert "ad_cmu1_jumping_jacks_30fps: 125 frames at 30 fps" in capsys.readouterr().out
 
 
 def test_main_without_out_prints_the_markdown_and_reports_errors(capsys, tmp_path):
