@@ -42,7 +42,8 @@ def _csv(kind):
 def build_parser(subparsers=None) -> argparse.ArgumentParser:
     """The study's options, on a parser of its own (``prog="humocap study"``) or, given the
     ``subparsers`` of another parser (``parser.add_subparsers()``), as its ``study``
-    sub-command; the parser's defaults hold ``run=run_from_args``."""
+    sub-command; the parser's defaults hold ``func=run_from_args`` (as for the ``humocap``
+    command's other sub-commands)."""
     if subparsers is None:
         p = argparse.ArgumentParser(prog="humocap study", description=_DESCRIPTION)
     else:
@@ -66,7 +67,7 @@ def build_parser(subparsers=None) -> argparse.ArgumentParser:
                    help=f"the data manifest that credits the clips (default: a {MANIFEST} in a "
                         "clip's folder or one of the two above it)")
     p.add_argument("--out", help="write the markdown here (default: print it)")
-    p.set_defaults(run=run_from_args)
+    p.set_defaults(func=run_from_args)
     return p
 
 
