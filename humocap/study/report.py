@@ -120,7 +120,8 @@ def rate_groups(result: StudyResult) -> dict[float, list[ClipStudy]]:
     for g in groups:
         counts = Counter(c.fps for c in g)
         rate = max(counts, key=lambda f: (counts[f], f))
-        out[rate] = [c for c in result.clips if c in g]            # in the study's order
+        ids = {id(c) for c in g}
+        out[rate] = [c for c in result.clips if id(c) in ids]      # in the study's order
     return out
 
 
@@ -183,7 +184,8 @@ def conclusion(result: StudyResult) -> str:
     """
     n = result.headline_every
     (lo_fps, lo), (hi_fps, hi) = _video_and_capture(result)
-    lo_at, hi_at = f"{lo_fps:g} fps", f"{hi_fps:g} fps"
+    lo_at = f"{lo_fps:g} fps"
+    hi_at = f"{hi_fps:g} fps" if hi else "a higher rate"        # (said of none, then)
     lo_ids = {id(c) for c in lo}
     native, resampled = any(not c.resampled for c in lo), any(c.resampled for c in lo)
     how = " (native or resampled)" if native and resampled else " (resampled)" if resampled else ""
