@@ -20,7 +20,8 @@ The package, one job per module:
 
 * :mod:`~humocap.flow.types`: :class:`MotionProfile`, :class:`KeyCandidate`, the kinds
   and their colours (numpy only);
-* :mod:`~humocap.flow.measure`: :func:`motion_profile`, the optical flow (OpenCV);
+* :mod:`~humocap.flow.measure`: :func:`motion_profile`, the optical flow (OpenCV), and
+  :func:`find_video_keys`, measuring then deciding in one call;
 * :mod:`~humocap.flow.suggest`: :func:`suggest_video_keys`, deciding from a profile
   (numpy and scipy only: testable on profiles made of numbers);
 * :mod:`~humocap.flow.sheet`: :func:`thumbnails`, :func:`contact_sheet` (OpenCV).
@@ -39,11 +40,8 @@ pixels per second at the analysis size (320 pixels wide by default).
 from __future__ import annotations
 
 import importlib
-import os
 import warnings
 from typing import TYPE_CHECKING
-
-import numpy.typing as npt
 
 from .suggest import (
     CAMERA_ON,
@@ -60,9 +58,7 @@ from .suggest import (
 from .types import KIND_COLOURS, KINDS, KeyCandidate, MotionProfile
 
 if TYPE_CHECKING:  # loaded lazily below: they need OpenCV
-    from humocap.video import VideoSource
-
-    from .measure import ProgressCallback, motion_profile
+    from .measure import ProgressCallback, find_video_keys, motion_profile
     from .sheet import contact_sheet, contact_sheet_png, thumbnails
 
 __all__ = [
@@ -90,7 +86,8 @@ __all__ = [
 
 # name -> the submodule that defines it (imported on first use: OpenCV)
 _LAZY = {"motion_profile": "measure", "ProgressCallback": "measure",
-         "contact_sheet": "sheet", "contact_sheet_png": "sheet", "thumbnails": "sheet"}
+         "find_video_keys": "measure", "contact_sheet": "sheet", "contact_sheet_png": "sheet",
+         "thumbnails": "sheet"}
 # old names of this module that moved out of the package, for one release
 _MOVED = {"plot_profile": "humocap.plots", "key_picker": "humocap.widgets.picker"}
 
@@ -110,34 +107,3 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
-
-
-def find_video_keys(video: VideoSource | str | os.PathLike, *, step: int = 1,
-                    max_width: int = 320, progress: ProgressCallback | None = None,
-                    subject: npt.ArrayLike | None = None,
-                    **thresholds) -> tuple[list[KeyCandidate], MotionProfile]:
-    """:func:`motion_profile` then :func:`suggest_video_keys`, in one call.
-
-    Parameters
-    ----------
-    video, step, max_width, progress, subject
-        As :func:`motion_profile`.
-    **thresholds
-        Keyword arguments of :func:`suggest_video_keys` (``min_gap_s``, ``motion_on``,
-        ...).
-
-    Returns
-    -------
-    (list of KeyCandidate, MotionProfile)
-
-    Examples
-    --------
-    >>> keys, profile = find_video_keys("walk.mp4")            # doctest: +SKIP
-    >>> for k in keys:                                          # doctest: +SKIP
-    ...     print(k.frame, k.kind, k.reason)
-    """
-    from .measure import motion_profile
-
-    profile = motion_profile(video, step=step, max_width=max_width, progress=progress,
-                             subject=subject)
-    return suggest_video_keys(profile, **thresholds), profile

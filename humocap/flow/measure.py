@@ -1,5 +1,6 @@
 """Measuring: the camera's and the body's motion through a video, by optical flow
-(:func:`motion_profile` → :class:`~humocap.flow.types.MotionProfile`).
+(:func:`motion_profile` → :class:`~humocap.flow.types.MotionProfile`), and
+:func:`find_video_keys`, which then decides on it (:mod:`~humocap.flow.suggest`).
 
 The only OpenCV user of the flow package besides :mod:`~humocap.flow.sheet`.
 
@@ -39,14 +40,15 @@ import numpy.typing as npt
 from humocap.errors import HumocapError
 from humocap.video import VideoSource
 
-from .types import MotionProfile
+from .suggest import suggest_video_keys
+from .types import KeyCandidate, MotionProfile
 
 try:
     import cv2
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.flow needs OpenCV: pip install 'humocap[video]'") from exc
 
-__all__ = ["ProgressCallback", "motion_profile"]
+__all__ = ["ProgressCallback", "find_video_keys", "motion_profile"]
 
 # Farnebäck: pyramid scale, levels, window, iterations, poly_n, poly_sigma, flags.
 _FARNEBACK = (0.5, 3, 15, 3, 5, 1.2, 0)
@@ -193,6 +195,35 @@ def motion_profile(video: VideoSource | str | os.PathLike, *, step: int = 1,
     frames.setflags(write=False)
     return MotionProfile(frames=frames, fps=float(video.fps), n_frames=n, size=size,
                          video_size=(vw, vh), seconds=time.perf_counter() - t0, **arrays)
+
+
+def find_video_keys(video: VideoSource | str | os.PathLike, *, step: int = 1,
+                    max_width: int = 320, progress: ProgressCallback | None = None,
+                    subject: npt.ArrayLike | None = None,
+                    **thresholds) -> tuple[list[KeyCandidate], MotionProfile]:
+    """:func:`motion_profile` then :func:`suggest_video_keys`, in one call.
+
+    Parameters
+    ----------
+    video, step, max_width, progress, subject
+        As :func:`motion_profile`.
+    **thresholds
+        Keyword arguments of :func:`suggest_video_keys` (``min_gap_s``, ``motion_on``,
+        ...).
+
+    Returns
+    -------
+    (list of KeyCandidate, MotionProfile)
+
+    Examples
+    --------
+    >>> keys, profile = find_video_keys("walk.mp4")            # doctest: +SKIP
+    >>> for k in keys:                                          # doctest: +SKIP
+    ...     print(k.frame, k.kind, k.reason)
+    """
+    profile = motion_profile(video, step=step, max_width=max_width, progress=progress,
+                             subject=subject)
+    return suggest_video_keys(profile, **thresholds), profile
 
 
 def _check_subject(subject: npt.ArrayLike, n: int) -> np.ndarray:

@@ -12,7 +12,9 @@ from collections.abc import Sequence
 import ipywidgets as W
 
 from humocap.errors import HumocapError
-from humocap.flow import KeyCandidate, contact_sheet_png, find_video_keys
+from humocap.flow.measure import find_video_keys
+from humocap.flow.sheet import contact_sheet_png
+from humocap.flow.types import KeyCandidate
 from humocap.video import VideoSource
 
 __all__ = ["key_picker"]
