@@ -27,7 +27,7 @@ from .interpolation import Method, check_method, interpolate_rotations
 from .motion import Motion, interpolate_positions
 from .rotations import euler_from_quat_per_joint, make_continuous
 
-__all__ = ["rebuild", "rotation_errors", "suggest_keys", "uniform_keys"]
+__all__ = ["rebuild", "rebuild_rotations", "rotation_errors", "suggest_keys", "uniform_keys"]
 
 #: Elements (segments x interior frames x joints) evaluated per vectorised block.
 _BLOCK = 1_000_000
@@ -64,9 +64,13 @@ def rebuild(motion: Motion, keys: Sequence[int], method: Method = "slerp") -> Mo
     return Motion(root, rot, motion.fps, motion.skeleton, motion.offsets)
 
 
-def _rebuild_rotations(motion: Motion, keys, method: str, joints: np.ndarray) -> np.ndarray:
-    """Rotations (F, len(joints), 4) of :func:`rebuild` for some joints only."""
-    keys = np.asarray(keys)
+def rebuild_rotations(motion: Motion, keys: Sequence[int], method: Method,
+                      joints: Sequence[int | str]) -> np.ndarray:
+    """Rotations (F, len(joints), 4) of :func:`rebuild` for some joints only (the cheap way
+    to measure a few joints of a long clip)."""
+    keys = _check_keys(keys, len(motion))
+    method = check_method(method)
+    joints = np.array([motion.skeleton.joint_index(j) for j in joints], dtype=np.intp)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GimbalLockWarning)
         return interpolate_rotations(keys.astype(float), motion.rotations[keys][:, joints],
@@ -296,7 +300,7 @@ def _fewest(reach: np.ndarray) -> list[int]:
 def _violations(motion: Motion, keys: list[int], method: str, joints: np.ndarray, eps: float,
                 max_position: float | None) -> np.ndarray:
     """Per frame, the error as a fraction of the bound (rotation or position, the worse)."""
-    rot = _rebuild_rotations(motion, keys, method, joints)
+    rot = rebuild_rotations(motion, keys, method, joints)
     ratio = _quat.angle(rot, motion.rotations[:, joints]).max(axis=1) / eps
     if max_position is not None:
         kt = np.asarray(keys, dtype=float)

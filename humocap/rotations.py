@@ -299,8 +299,9 @@ def continuous_euler(q: npt.ArrayLike, orders: str | Sequence[str], start: npt.A
     A decomposition returns the one with the middle angle in its principal range, so a path
     through ``b = ±90°`` jumps by 180° in ``a`` and ``c``.  Here each frame takes the triple
     (continued without 2π jumps) nearest to where the angles would be if they kept their
-    rate.  At gimbal lock only ``a + σc`` (σ = ±1) is defined, and the frame takes the split
-    nearest that prediction: a lerp of Euler angles through gimbal lock comes back exactly.
+    rate.  At gimbal lock only ``a + σc`` (σ = ±1) is defined: the decomposition warns
+    (:class:`~humocap.errors.GimbalLockWarning`), and the frame takes the split nearest that
+    prediction, so a lerp of Euler angles through gimbal lock comes back exactly.
 
     Examples
     --------
@@ -338,9 +339,7 @@ def _continuous(q: np.ndarray, order: str, start: np.ndarray | None) -> np.ndarr
     """:func:`continuous_euler` for (F, J, 4) rotations in one order."""
     if not len(q):
         return np.zeros(q.shape[:-1] + (3,))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", GimbalLockWarning)      # handled here
-        e = euler_from_quat(q, order)                            # (F, J, 3)
+    e = euler_from_quat(q, order)       # (F, J, 3); warns at gimbal lock, where the split is a guess
     proper = order[0] == order[2]
     alt = e + np.pi
     alt[..., 1] = -e[..., 1] if proper else np.pi - e[..., 1]

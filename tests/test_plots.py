@@ -19,7 +19,7 @@ import pytest  # noqa: E402
 import humocap.plots as hp  # noqa: E402
 from humocap import HumocapError, KeyframeSet, Pose, Skeleton  # noqa: E402
 from humocap.interpolation import METHODS  # noqa: E402
-from humocap.plots.trajectories import _continuous_euler  # noqa: E402
+from humocap.rotations import continuous_euler  # noqa: E402
 from humocap.rotations import EULER_ORDERS, quat_angle, quat_from_axis_angle, quat_from_euler  # noqa: E402
 from humocap.study import ClipResult, ClipStudy, MethodResult, StudyResult  # noqa: E402
 
@@ -200,7 +200,7 @@ def test_continuous_euler_recovers_a_smooth_path_in_every_order(rng):
     t = np.linspace(0, 1, 300)[:, None]
     for order in EULER_ORDERS:
         e = rng.uniform(-3, 3, 3) + rng.uniform(-4, 4, 3) * t   # through ±90° / 0° and past ±180°
-        back = _continuous_euler(quat_from_euler(e, order), order, e[0])
+        back = continuous_euler(quat_from_euler(e, order), order, e[0])
         np.testing.assert_allclose(back, e, atol=1e-8, err_msg=order)
 
 

@@ -34,7 +34,8 @@ from .._validation import check_quat
 from ..errors import HumocapError
 from ..interpolation import METHODS, angular_speed
 from ..motion import KeyframeSet, Motion
-from ..rotations import _angle, _apply, _from_euler, euler_from_quat, quat_angle
+from .. import _quat
+from ..rotations import continuous_euler, euler_from_quat, quat_angle
 from ..skeleton import Skeleton
 
 __all__ = [
@@ -92,11 +93,11 @@ class Trajectories:
     def euler(self, label: str) -> np.ndarray:
         """Euler angles (F, 3), radians, in :attr:`order`, continuous over the frames.
 
-        See :func:`_continuous_euler`; the chain starts from the first key's angles as
+        See :func:`humocap.rotations.continuous_euler`; the chain starts from the first key's angles as
         entered, so a dialled 0° → 270° reads 0 … 270.
         """
         start = None if self.key_euler is None or not len(self.key_euler) else self.key_euler[0]
-        return _continuous_euler(self.quats[label], self.order, start)
+        return continuous_euler(self.quats[label], self.order, start)
 
     def angle_from_rest(self, label: str) -> np.ndarray:
         """Geodesic angle (F,), radians, from the rest pose (the identity)."""
@@ -108,7 +109,7 @@ class Trajectories:
 
     def bone_directions(self, label: str) -> np.ndarray:
         """Unit directions (F, 3) of the joint's segment, in the parent's frame."""
-        return _apply(self.quats[label], np.broadcast_to(self.bone, (len(self.frames), 3)))
+        return _quat.apply(self.quats[label], np.broadcast_to(self.bone, (len(self.frames), 3)))
 
     def angle_curves(self) -> Curves:
         """What :func:`joint_angles_data` returns for this joint."""
@@ -269,65 +270,13 @@ class InterpolationTable:
         return self.to_markdown()
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped into [-π, π)."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def _continuous_euler(q: np.ndarray, order: str, start: np.ndarray | None = None) -> np.ndarray:
-    """Euler angles (F, 3) of a path of quaternions (F, 4) that change continuously.
-
-    Every rotation has two Euler triples (mod 2π): ``(a, b, c)`` and ``(a + π, π - b, c + π)``
-    for three different axes (``(a + π, -b, c + π)`` when the first and last axes are the
-    same).  A decomposition returns the one with the middle angle in its principal range,
-    so a path through ``b = ±90°`` jumps by 180° in ``a`` and ``c``.  Here each frame takes
-    the triple (continued without 2π jumps) nearest to where the angles would be if they kept
-    their rate, starting from ``start`` (e.g. the first key's entered angles).  At gimbal lock
-    only ``a + σc`` (σ = ±1) is defined: the decomposition warns, and the frame takes the
-    split nearest that prediction, so a lerp of Euler angles through gimbal lock comes back
-    exactly.
-    """
-    e = euler_from_quat(q, order)
-    proper = order[0] == order[2]
-    alt = e + np.pi
-    alt[:, 1] = -e[:, 1] if proper else np.pi - e[:, 1]
-    locked = np.abs(np.sin(e[:, 1]) if proper else np.cos(e[:, 1])) < 1e-7
-    out = np.empty_like(e)
-    prev = e[0] if start is None else np.asarray(start, dtype=float)
-    rate = np.zeros(3)
-    for i in range(len(e)):                  # sequential: each frame depends on the last ones
-        ref = prev + rate
-        if locked[i]:
-            # only a + σc is defined: find σ, then take the point of that line nearest ref
-            shifted = _from_euler(e[i] + [-0.1, 0.0, 0.1], order)
-            sigma = 1.0 if _angle(shifted, _from_euler(e[i], order)) < 1e-6 else -1.0
-            w = _wrap(e[i, 0] + sigma * e[i, 2] - ref[0] - sigma * ref[2])
-            out[i] = ref + [w / 2, _wrap(e[i, 1] - ref[1]), sigma * w / 2]
-        else:
-            near = ref + _wrap(np.stack([e[i], alt[i]]) - ref)   # both triples, continued
-            out[i] = near[np.argmin(np.sum((near - ref) ** 2, axis=1))]
-        rate = out[i] - prev if i else rate
-        prev = out[i]
-    return out
-
-
 # ----------------------------------------------------------------------------- one helper
-def _joint_index(skeleton: Skeleton, joint: JointLike) -> int:
-    if isinstance(joint, str):
-        return skeleton.index(joint)
-    if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool):
-        if not 0 <= joint < len(skeleton):
-            raise HumocapError(f"joint: index {joint} is out of range for {len(skeleton)} joints")
-        return int(joint)
-    raise HumocapError(f"joint: expected a joint name or index, got {joint!r}")
-
-
 def _joint_list(skeleton: Skeleton, joint) -> list[int]:
     """Indices of one joint or of a sequence of joints."""
     if isinstance(joint, (str, int, np.integer)):
-        return [_joint_index(skeleton, joint)]
+        return [skeleton.joint_index(joint)]
     try:
-        joints = [_joint_index(skeleton, j) for j in joint]
+        joints = [skeleton.joint_index(j) for j in joint]
     except TypeError:
         raise HumocapError(f"joint: expected a joint name, an index or a list of them, got {joint!r}") from None
     if not joints:
@@ -426,7 +375,7 @@ def trajectories(source: Source, joint: JointLike, methods: Sequence[str] | str 
         An unknown joint or method, a source of another type, a KeyframeSet without keys,
         methods for a Motion without ``key_frames``.
     """
-    return _trajectories(source, [_joint_index(_skeleton(source), joint)], methods, key_frames)[0]
+    return _trajectories(source, [_skeleton(source).joint_index(joint)], methods, key_frames)[0]
 
 
 def _skeleton(source) -> Skeleton:
@@ -587,7 +536,7 @@ def interpolation_table(source: Source, joint=None, methods: Sequence[str] | str
                 ratio = np.nan if fastest < 1e-12 else (np.inf if slowest < 1e-12 else fastest / slowest)
                 segment_rows.append({
                     "joint": tr.joint, "start": int(a), "end": int(b), "method": label,
-                    "geodesic_deg": float(np.degrees(_angle(q[0], q[-1]))),
+                    "geodesic_deg": float(np.degrees(_quat.angle(q[0], q[-1]))),
                     "path_deg": float(np.degrees(np.sum(speed) / tr.fps)), "speed_ratio": float(ratio)})
         moves = any(r["path_deg"] > 1e-9 for r in segment_rows)
         if joint is not None or moves:

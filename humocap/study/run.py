@@ -49,11 +49,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..advice import _rebuild_rotations, rebuild, suggest_keys, uniform_keys
+from ..advice import rebuild, rebuild_rotations, suggest_keys, uniform_keys
 from ..errors import HumocapError
 from ..interpolation import METHODS, interpolate_rotations
 from ..motion import Motion
-from ..rotations import _angle, _conjugate, _multiply, _rotvec
+from .. import _quat
 from ..skeleton import Skeleton, forward_kinematics
 
 __all__ = [
@@ -235,7 +235,7 @@ def glitch_joints(motion: Motion, max_step_deg: float = GLITCH_STEP_DEG) -> list
     """Joints whose rotation jumps by more than ``max_step_deg`` between consecutive frames."""
     if len(motion) < 2:
         return []
-    step = _angle(motion.rotations[:-1], motion.rotations[1:])
+    step = _quat.angle(motion.rotations[:-1], motion.rotations[1:])
     return [int(j) for j in np.flatnonzero(step.max(axis=0) > np.radians(max_step_deg))]
 
 
@@ -279,7 +279,7 @@ def rms_angular_acceleration(rotations: np.ndarray, fps: float) -> float:
     """RMS angular acceleration (deg/s²) of rotations (F, J, 4) over joints × frames."""
     if len(rotations) < 3:
         return 0.0
-    omega = _rotvec(_multiply(_conjugate(rotations[:-1]), rotations[1:])) * fps   # (F-1, J, 3)
+    omega = _quat.rotvec(_quat.multiply(_quat.conjugate(rotations[:-1]), rotations[1:])) * fps   # (F-1, J, 3)
     acc = np.diff(omega, axis=0) * fps
     return float(np.degrees(np.sqrt(np.mean(np.sum(acc * acc, axis=-1)))))
 
@@ -320,14 +320,14 @@ def study_motion(motion: Motion, every: int = METHOD_EVERY, methods: Sequence[st
     out = {}
     for method in methods:
         rebuilt = rebuild(motion, keys, method)
-        err = np.degrees(_angle(rebuilt.rotations[:, keep], original))        # (F, Jk)
+        err = np.degrees(_quat.angle(rebuilt.rotations[:, keep], original))        # (F, Jk)
         worst = np.unravel_index(int(np.argmax(err)), err.shape)
         wf, wj = int(worst[0]), int(keep[worst[1]])
         ka = int(keys[max(np.searchsorted(keys, wf, side="right") - 1, 0)])
         kb = int(keys[min(np.searchsorted(keys, wf, side="right"), len(keys) - 1)])
         qj = motion.rotations[:, wj]
-        turn = float(np.degrees(_angle(qj[ka], qj[kb])))
-        path = float(np.degrees(_angle(qj[ka:kb], qj[ka + 1:kb + 1]).sum()))
+        turn = float(np.degrees(_quat.angle(qj[ka], qj[kb])))
+        path = float(np.degrees(_quat.angle(qj[ka:kb], qj[ka + 1:kb + 1]).sum()))
         pos = np.linalg.norm(rebuilt.joint_positions() - ref_pos, axis=-1) * 1000.0
         out[method] = MethodResult(
             method, float(err.mean()), float(np.percentile(err, 99)), float(err.max()),
@@ -375,8 +375,8 @@ def best_uniform_every(motion: Motion, max_error_deg: float, method: str = "sler
     top = max(1, min(n - 1, n - 1 if max_every is None else int(max_every)))
     original = motion.rotations[:, cols]
     for every in range(top, 1, -1):
-        rot = _rebuild_rotations(motion, uniform_keys(n, every), method, cols)
-        if _angle(rot, original).max() <= eps:
+        rot = rebuild_rotations(motion, uniform_keys(n, every), method, cols)
+        if _quat.angle(rot, original).max() <= eps:
             return every
     return 1
 
@@ -400,9 +400,9 @@ def compare_advice(motion: Motion, bound_deg: float, method: str = "slerp", *,
     every = best_uniform_every(motion, bound_deg, method, joints=joints,
                                max_every=int(math.ceil(1.5 * mean_gap)) + 1)
     original = motion.rotations[:, cols]
-    sugg = np.degrees(_angle(_rebuild_rotations(motion, keys, method, cols), original))
+    sugg = np.degrees(_quat.angle(rebuild_rotations(motion, keys, method, cols), original))
     same = max(1, int(math.ceil(mean_gap - 1e-9)))        # uniform with at most as many keys
-    err = np.degrees(_angle(_rebuild_rotations(motion, uniform_keys(n, same), method, cols), original))
+    err = np.degrees(_quat.angle(rebuild_rotations(motion, uniform_keys(n, same), method, cols), original))
     return AdviceResult(method, float(bound_deg), n, len(keys), int(np.diff(keys).max(initial=0)),
                         float(sugg.mean()), every, len(uniform_keys(n, every)), same,
                         len(uniform_keys(n, same)), float(err.mean()), float(err.max()), seconds)
