@@ -1,33 +1,38 @@
-"""The notebooks run headless, top to bottom, and print the numbers they teach."""
+"""The notebooks run headless, top to bottom; notebook 00's numbers are right.
+
+Notebook 00's tests read its own variables (through the live kernel, :mod:`notebook_run`) and
+compare them with values computed here: closed-form math, scipy's rotations, and the
+library's public API on the same key poses.  Notebook 01's tests still read its printout
+(:func:`run_notebook`), as do notebook 03's.
+"""
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
-import nbformat
+import numpy as np
 import pytest
-from nbclient import NotebookClient
+from conftest import assert_quat_equal
+from notebook_run import NOTEBOOKS, execute_notebook
+from pytest import approx
+from scipy.spatial.transform import Rotation
+from test_notebook_02 import nlerp_turn_deg
 
-NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+import humocap
+from humocap.interpolation import METHODS
 
 
 def run_notebook(name: str) -> str:
     """Execute a notebook in a fresh kernel; return everything it printed."""
-    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
-    text = []
-    for cell in nb.cells:
-        for out in cell.get("outputs", []):
-            if out.get("output_type") == "stream" and out.get("name") == "stdout":
-                text.append(out["text"])
-    return "".join(text)
+    with execute_notebook(name, inline_figures=False) as run:
+        return run.stdout
 
 
 @pytest.fixture(scope="module")
-def quickstart() -> str:
-    return run_notebook("00_quickstart.ipynb")
+def quickstart():
+    """Notebook 00, executed once; its kernel stays up for the module's tests."""
+    with execute_notebook("00_quickstart.ipynb") as run:
+        yield run
 
 
 @pytest.fixture(scope="module")
@@ -41,20 +46,71 @@ def test_every_notebook_is_tested():
     assert {p.name for p in NOTEBOOKS.glob("*.ipynb")} <= tested
 
 
-def test_quickstart_builds_the_humanoid_and_round_trips_its_keys(quickstart):
-    assert "Skeleton(16 joints, height 1.750 m)" in quickstart
-    assert "keys at frames [0, 48]" in quickstart
-    assert "warnings: none" in quickstart
-    assert "reopened 2 keys; identical: True" in quickstart
+# ----------------------------------------------------------------------------- notebook 00
+#: the quick start's second key (frame 48): joint → Euler angles (degrees, the joint's order)
+KEY_48 = {"l_elbow": [-90, 0, 0], "l_shoulder": [0, 0, 60], "HumanoidRoot": [30, 0, 0]}
+ROOT_SHIFT_48 = [0.3, 0.0, 0.0]
+
+
+def quickstart_keys(skeleton: humocap.Skeleton) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """frame → (root position, local rotations (J, 4)) of the quick start's keys, from scipy."""
+    rest = np.tile([1.0, 0.0, 0.0, 0.0], (len(skeleton), 1))
+    bent = rest.copy()
+    for joint, angles in KEY_48.items():
+        j = skeleton.index(joint)
+        bent[j] = Rotation.from_euler(skeleton.euler_orders[j], angles, degrees=True).as_quat(scalar_first=True)
+    root = np.asarray(skeleton.offsets[0], dtype=float)
+    return {0: (root, rest), 48: (root + ROOT_SHIFT_48, bent)}
+
+
+def test_quickstart_runs_and_draws_its_figures(quickstart):
+    assert quickstart.kernel_seconds < 300, f"cells took {quickstart.kernel_seconds:.0f} s"   # a hang guard
+    assert len(quickstart.images) == 2                  # the elbow's curves and the front view
+    assert not quickstart.errors
+    assert not quickstart.stderr, quickstart.stderr
+
+
+def test_quickstart_builds_the_humanoid(quickstart):
+    joints, height = quickstart.values("skeleton.joint_names", "skeleton.height")
+    assert len(joints) == 16                            # a root and 15 joints, as the notebook says
+    assert joints == list(humocap.Skeleton.humanoid().joint_names)
+    assert height == approx(1.75, abs=1e-9)             # the height asked for
+
+
+def test_quickstart_keys_round_trip_through_the_file(quickstart):
+    skeleton = humocap.Skeleton.humanoid(height=1.75)
+    expected = quickstart_keys(skeleton)
+    assert quickstart.value("keys.frames") == [0, 48]
+    assert quickstart.value("reopened.frames") == [0, 48]
+    assert quickstart.value("identical") is True
+    for f, (root, rotations) in expected.items():
+        assert np.array(quickstart.value(f"reopened[{f}].root_position")) == approx(root, abs=1e-12)
+        assert_quat_equal(np.array(quickstart.value(f"reopened[{f}].rotations")), rotations, atol=1e-12)
+    # nothing to warn about: the library's check on the same keys, built here, agrees
+    keys = humocap.KeyframeSet(skeleton, fps=24.0, n_frames=49)
+    for f, (root, rotations) in expected.items():
+        keys.set(f, humocap.Pose(root, rotations))
+    assert quickstart.value("[str(w) for w in key_warnings]") == [] == keys.check()
 
 
 def test_quickstart_shows_nlerp_behind_slerp_at_a_quarter(quickstart):
-    turned = dict(re.findall(r"(\w+): elbow at frame 12 \(t = 1/4\) has turned ([\d.]+) deg", quickstart))
-    assert set(turned) == {"euler", "axis_angle", "nlerp", "slerp", "spline"}
-    assert turned["slerp"] == "22.500"
-    assert turned["nlerp"] == "21.598"
+    turned = quickstart.value("turned_at_quarter")
+    assert set(turned) == set(METHODS)
+    # the elbow bends 90° about one axis: a quarter of the way, every method but nlerp has
+    # turned exactly a quarter of it
+    assert turned == approx({m: 22.5 for m in METHODS} | {"nlerp": nlerp_turn_deg(90, 0.25)}, abs=1e-7)
+    assert turned["nlerp"] == approx(21.6, abs=0.05)    # the number the text quotes
 
 
+def test_quickstart_front_view_is_the_key_pose_at_frame_48(quickstart):
+    skeleton = humocap.Skeleton.humanoid(height=1.75)
+    root, rotations = quickstart_keys(skeleton)[48]
+    positions, _ = humocap.forward_kinematics(skeleton, root, rotations)
+    wrist = np.array(quickstart.value("left_wrist_48"))
+    assert wrist == approx(positions[skeleton.index("l_wrist")], abs=1e-9)
+
+
+# ----------------------------------------------------------------------------- notebook 01
 def test_posing_notebook_poses_saves_reopens_replays_and_exports(posing):
     assert "demo clip: 120 frames, 640x360 px, 25 fps" in posing
     keys = "[0, 8, 16, 24, 32, 40, 48, 56, 64, 72, 80, 88, 96, 104, 112, 119]"
