@@ -1,0 +1,173 @@
+# ---
+# jupyter:
+#   jupytext:
+#     notebook_metadata_filter: kernelspec,-jupytext.text_representation.jupytext_version
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 · Pose a video
+#
+# The main job of humocap: turn an ordinary video of a person into 3D motion by posing the
+# humanoid on a few **key frames**. No markers, no special clothing, no camera calibration.
+#
+# 1. open a video (here the built-in demo clip, made by humocap itself on first use),
+# 2. pose the model on key frames with the sliders (the pose is recorded as the frame's key
+#    and autosaved),
+# 3. save, close and reopen: the session comes back as it was,
+# 4. replay the interpolated motion over the video,
+# 5. export an overlay video.
+#
+# **How to pose.** Pick a frame where a movement starts or ends (the method's rule), move the
+# *Body* sliders until the pelvis sits on the person's pelvis, then work outwards: torso,
+# head, upper arms, forearms, thighs, shins. Use *model opacity* to see the person through the
+# model, the *view* buttons to switch between the shaded model and a stick figure, and the 3D
+# view at the end to check depth from the side. Add keys where the motion changes, and an
+# extra key wherever a joint turns more than half a turn between two keys: the status line
+# warns you.
+
+# %%
+from pathlib import Path
+
+import numpy as np
+from IPython.display import display
+
+import humocap
+from humocap.demo import demo_video
+from humocap.video import VideoSource
+from humocap.widgets import PoseEditor
+
+clip = demo_video()                      # made once, then cached
+video = VideoSource(clip)
+print(f"demo clip: {len(video)} frames, {video.size[0]}x{video.size[1]} px, {video.fps:g} fps")
+
+# %% [markdown]
+# ## The editor
+# Run the next cell and the editor appears: the video frame with the model on top, the frame
+# slider and play button, the key buttons, the status line (key count, autosave, warnings) and
+# the joint sliders grouped by body part (degrees, in each joint's Euler order; the *Body*
+# group also moves the whole body, in metres).
+
+# %%
+KEYS = Path("demo.humocap.json")
+KEYS.unlink(missing_ok=True)             # start this walkthrough from scratch
+editor = PoseEditor(video, KEYS)
+editor
+
+# %% [markdown]
+# ## Posing a few keys
+# Normally you drag the sliders. So that this notebook also runs on its own, the next cell does
+# what a user would do: on sixteen frames it moves the sliders (the body position and every joint)
+# to values read off the clip, to the sliders' precision (5 mm, 0.5°). Each change is recorded as the
+# key of that frame and written to the key file at once.
+
+# %%
+from humocap.demo import demo_truth
+
+truth = demo_truth().motion              # the motion the demo clip was made from
+sk = editor.skeleton
+for frame in [*range(0, 120, 8), 119]:    # about four keys per step cycle
+    editor.go_to(frame)
+    euler = np.degrees(truth.pose(frame).euler_angles(sk))
+    for axis, value in zip("xyz", truth.root_positions[frame]):
+        editor.sliders[f"HumanoidRoot.t{axis}"].value = round(float(value), 3)   # 5 mm steps
+    for j, joint in enumerate(sk.joint_names):
+        for k, axis in enumerate(sk.euler_orders[j].lower()):
+            editor.sliders[f"{joint}.{axis}"].value = round(float(euler[j, k]) * 2) / 2  # 0.5° steps
+editor.wait()
+print("keys at frames", editor.keys.frames)
+print("warnings:", [str(w) for w in editor.keys.check()] or "none")
+
+# %% [markdown]
+# ## How close are the keys to the truth?
+# The demo clip was rendered from a known motion, so we can measure what posing on sixteen key
+# frames (one every 8, about four per step) recovers: the joint positions of the interpolated motion against the truth, on every
+# frame.
+
+# %%
+for method in ("slerp", "euler", "spline"):
+    motion = editor.keys.interpolate(method)
+    err = np.linalg.norm(motion.joint_positions() - truth.joint_positions(), axis=-1)
+    print(f"{method:>7}: joint position error mean {1000 * err.mean():.1f} mm, max {1000 * err.max():.1f} mm")
+
+# %% [markdown]
+# ## Save, close, reopen
+# The key file is written atomically on every change. Reopening restores the keys, the camera,
+# the frame you were on and the view settings.
+
+# %%
+editor.go_to(45)
+editor.close()
+again = PoseEditor(video, KEYS)
+print("reopened at frame", again.session.frame, "with keys", again.keys.frames)
+print("same keys:", all(again.keys[f] == editor.keys[f] for f in editor.keys.frames))
+again
+
+# %% [markdown]
+# ## Replay and export
+# Press ▶ in the editor to replay the interpolated motion over the video (the *between keys*
+# menu picks the interpolation). To share it, export an overlay video: the shaded model, or the
+# fast stick figure. The default `.mp4` codec (MPEG-4 Part 2) is the fastest and plays in desktop
+# players; `codec="h264"` makes a file that also plays in the browser, here below.
+
+# %%
+from IPython.display import Video
+
+out = again.export_video("demo_overlay.mp4", view="skeleton", codec="h264")
+print(f"wrote {out} ({out.stat().st_size // 1024} KiB)")
+Video(str(out), width=640)
+
+# %% [markdown]
+# ## Check depth in 3D
+# The video only shows two dimensions. The 3D view (PyVista with the trame backend, in the
+# browser) lets you orbit the current pose to check that arms and legs are at the right depth.
+
+# %%
+again.view_3d()
+
+# %% [markdown]
+# ## Your own video
+# Point the editor at any clip OpenCV reads (mp4, mov, avi, a folder of numbered images). Keys
+# go to a `.humocap.json` file next to it. For long phone clips the first scrub may be slow:
+# humocap builds a fast preview copy in the background.
+
+# %%
+mine = Path("../../shared/data/video/openpose_examples_media_video.avi")   # or your own file
+if mine.exists():
+    own = PoseEditor(mine, "my_video.humocap.json")
+    display(own)
+else:
+    print("put a video path in `mine` to pose your own clip")
+
+# %% [markdown]
+# ## Which frames to key?
+# The method's rules: a key where a movement starts or stops, and where the camera starts or
+# stops moving. humocap finds candidates with optical flow, separating the camera's motion
+# (a fitted global motion) from the body's (what is left). In the editor, **Suggest key
+# frames** does this in the background and lists the candidates under *go to*, next to the
+# key-frame warnings (such as the frame for an extra key where a joint turns more than 180°
+# between keys): pick one and the editor goes there. The next cell does the same from code
+# and shows the candidates as thumbnails.
+
+# %%
+import matplotlib.pyplot as plt
+from humocap.flow import contact_sheet
+
+target = own if mine.exists() else again
+target.find_video_keys(wait=True)        # what the "Suggest key frames" button does
+candidates = target.video_keys
+for c in candidates:
+    print(f"key candidate: frame {c.frame:4d}  {c.kind:13s} {c.reason}")
+print("go to:", [label for label, _ in target.jump.options][:4], "...")
+fig, ax = plt.subplots(figsize=(12, 5))
+ax.imshow(contact_sheet(target.video, candidates, columns=5))
+ax.set_axis_off()
+ax.set_title(f"Key-frame candidates in {Path(target.video.path).name}")
+plt.show()
