@@ -35,8 +35,9 @@ from humocap.io.files import atomic_write_text
 try:
     import jupytext
     from jupytext.combine import combine_inputs_with_outputs
-except ImportError as e:  # pragma: no cover - the test extra has it
-    raise SystemExit(f"sync_notebooks: {e}; install jupytext (pip install -e '.[test]')") from None
+except ImportError as e:  # the test extra has it; without it, say so when it is needed
+    jupytext = None
+    MISSING = f"sync_notebooks needs jupytext ({e}): pip install -e '.[test]'"
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
@@ -57,8 +58,14 @@ def notebook_path(twin: Path) -> Path:
     return NOTEBOOKS / (Path(twin).stem + ".ipynb")
 
 
+def _need_jupytext() -> None:
+    if jupytext is None:
+        raise ImportError(MISSING)
+
+
 def twin_text(nb: nbformat.NotebookNode) -> str:
     """The twin of a notebook, as text."""
+    _need_jupytext()
     return jupytext.writes(nb, fmt=FORMAT)
 
 
@@ -69,6 +76,7 @@ def cells(nb: nbformat.NotebookNode) -> list[tuple[str, str]]:
 
 def read_twin(twin: Path) -> nbformat.NotebookNode:
     """A twin read back as a notebook (sources only)."""
+    _need_jupytext()
     return jupytext.read(twin, fmt=FORMAT)
 
 
@@ -112,6 +120,7 @@ def update_notebook(notebook: Path) -> list[int]:
     the old source) and must be run again.  The notebook's own metadata is kept.
     """
     old = nbformat.read(notebook, as_version=4)
+    _need_jupytext()
     new = combine_inputs_with_outputs(read_twin(twin_path(notebook)), old, fmt=FORMAT)
     new.metadata = old.metadata
     before = {(c.cell_type, c.source) for c in old.cells}
@@ -133,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--check", action="store_true", help="write nothing; exit 1 if a twin is out of step")
     mode.add_argument("--from-twins", action="store_true", help="update the notebooks from their edited twins")
     args = parser.parse_args(argv)
+    if jupytext is None:
+        print(MISSING, file=sys.stderr)
+        return 2
     notebooks = [p.resolve() for p in args.notebooks] or sorted(NOTEBOOKS.glob("*.ipynb"))
     for p in notebooks:
         if p.suffix != ".ipynb" or p.parent != NOTEBOOKS or not p.is_file():
