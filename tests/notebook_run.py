@@ -111,8 +111,8 @@ class NotebookRun:
     def value(self, expression: str) -> Any:
         """Evaluate ``expression`` in the notebook's namespace; its value through JSON.
 
-        The expression runs as an IPython *user expression*: it cannot assign, and the
-        notebook's namespace and output are left as they are.  Raises
+        The expression runs as an IPython *user expression* (an expression, not statements;
+        nothing is printed or added to the notebook's history).  Raises
         :class:`NotebookError` with the kernel's error if it fails or is not JSON-able.
         """
         kc = self._client.kc
@@ -125,8 +125,10 @@ class NotebookRun:
             raise NotebookError(f"{self.name}: no reply from the kernel for {expression!r}")
         result = reply["content"].get("user_expressions", {}).get("v", {})
         if result.get("status") != "ok":
+            hint = (" (values cross as JSON: numbers, strings, lists, dicts, numpy arrays)"
+                    if result.get("ename") in ("TypeError", "AttributeError") else "")
             raise NotebookError(f"{self.name}: {expression!r} failed in the notebook's kernel: "
-                                f"{result.get('ename')}: {result.get('evalue')}")
+                                f"{result.get('ename')}: {result.get('evalue')}{hint}")
         return result["data"]["application/json"]["value"]
 
     def values(self, *expressions: str) -> list[Any]:
