@@ -915,7 +915,11 @@ BAD = [
      "l_hip_rotation_interpolator.key"),
     (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='0'"), "positive time",
      "humocap_clock.cycleInterval"),
-    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e300'"), "frames are not read", None),
+    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e300'"), "out of range",
+     "humocap_clock.cycleInterval"),
+    # 1e5 s at the file's 30 fps: 3,000,001 frames × 16 joints, over the memory budget
+    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e5'"),
+     "more than 1048576 frames are not read (the limit for 16 joints", None),
     (lambda t: sub(t, r"(DEF='hanim_l_hip' name='l_hip' center=')", r"\g<1>1e999 "),
      "too large", "hanim_l_hip.center"),
     (lambda t: sub(t, r"(DEF='hanim_l_hip' name='l_hip' center=')", r"\g<1>1 "),
