@@ -91,7 +91,7 @@ from ..skeleton import Skeleton
 from .files import atomic_write_text
 
 __all__ = ["load", "read", "save", "BvhFile", "BvhInfo", "CHANNEL_NAMES", "UNIT_GUESSES",
-           "NICE_FPS"]
+           "NICE_FPS", "MAX_MOTION_BYTES", "MAX_VALUE", "frame_limit"]
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -110,6 +110,29 @@ NICE_FPS = tuple(sorted(
      72.0, 90.0, 96.0, 100.0, 120.0, 144.0, 150.0, 180.0, 200.0, 240.0, 250.0, 300.0,
      360.0, 480.0, 500.0, 960.0, 1000.0]
     + [r * 1000.0 / 1001.0 for r in (24.0, 30.0, 60.0, 120.0, 240.0)]))
+
+#: Memory budget of a motion read from a file (BVH, CSV, H-Anim X3D): frames × joints ×
+#: 32 bytes (one float64 quaternion per joint and frame, the size of ``Motion.rotations``;
+#: interpolation and forward kinematics take a few times that) may not exceed it.  A file
+#: that asks for more is refused before anything that size is allocated: 512 MiB is
+#: 16,777,216 joint-frames, e.g. 524,288 frames (2.4 h at 60 fps) of a 32-joint skeleton.
+MAX_MOTION_BYTES = 512 * 2**20
+
+#: Largest magnitude of a number read from a motion file (metres, degrees, radians,
+#: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
+#: corrupt cell, and would overflow when squared or summed.
+MAX_VALUE = 1e9
+
+
+def frame_limit(n_joints: int) -> int:
+    """The most frames a file of ``n_joints`` joints may hold: frames × joints × 32 bytes
+    ≤ :data:`MAX_MOTION_BYTES`.
+
+    >>> frame_limit(16)
+    1048576
+    """
+    return MAX_MOTION_BYTES // (32 * max(int(n_joints), 1))
+
 
 _ROTATIONS = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
@@ -233,6 +256,9 @@ def _number(tokens: _Tokens, word: str, line: int, what: str) -> float:
     value = float(word)
     if not math.isfinite(value):
         raise tokens.fail(f"expected {what}, got {word!r}, which overflows to infinity", line)
+    if abs(value) > MAX_VALUE:
+        raise tokens.fail(f"expected {what}, got {word!r}, which is out of range (expected at "
+                          f"most {MAX_VALUE:g} in magnitude)", line)
     return value
 
 
@@ -356,12 +382,17 @@ def _header(tokens: _Tokens, pattern: re.Pattern, what: str) -> tuple[str, int]:
     return match.group(1).strip(), tokens.next_row
 
 
-def _parse_motion(tokens: _Tokens, n_channels: int) -> tuple[np.ndarray, float]:
+def _parse_motion(tokens: _Tokens, n_channels: int, n_joints: int) -> tuple[np.ndarray, float]:
     """The values (F, n_channels) and the frame time, after the MOTION line."""
     word, frames_line = _header(tokens, _FRAMES, "Frames:")
     if not re.fullmatch(r"\d+", word, re.ASCII):
-        raise tokens.fail(f"expected a whole number of frames after 'Frames:', got {word!r}",
+        raise tokens.fail(f"expected a whole number of frames after 'Frames:', got {word[:40]!r}",
                           frames_line)
+    limit = frame_limit(n_joints)
+    if len(word.lstrip("0")) > len(str(limit)) or int(word) > limit:    # no int() of 5000 digits
+        raise tokens.fail(f"'Frames: {word[:20]}{'…' if len(word) > 20 else ''}' is more than the "
+                          f"limit of {limit} frames for {n_joints} joints (frames × joints × 32 bytes "
+                          f"≤ MAX_MOTION_BYTES = {MAX_MOTION_BYTES // 2**20} MiB)", frames_line)
     n_frames = int(word)
     word, time_line = _header(tokens, _FRAME_TIME, "Frame Time:")
     frame_time = _number(tokens, word, time_line, "a frame time in seconds after 'Frame Time:'")
@@ -375,12 +406,16 @@ def _parse_motion(tokens: _Tokens, n_channels: int) -> tuple[np.ndarray, float]:
             raise tokens.fail("expected no motion values (no joint has channels), got "
                               f"{rows[0][1].split()[0]!r}", rows[0][0])
         return np.zeros((n_frames, 0)), frame_time
+    if len(rows) > n_frames:               # before converting more values than announced
+        raise tokens.fail(f"'Frames: {n_frames}' disagrees with the motion: expected {n_frames} "
+                          f"lines of values, found {len(rows)} (lines {rows[0][0]}–{rows[-1][0]})",
+                          frames_line)
     words = [s.split() for _, s in rows]
     try:                                   # fast path; any problem → the in-order scan
         if any(len(w) != n_channels for w in words) or any(_NOT_NUMERIC.search(s) for _, s in rows):
             raise ValueError
         values = np.array([w for row in words for w in row], dtype=np.float64)
-        if not np.all(np.isfinite(values)):
+        if not np.all(np.abs(values) <= MAX_VALUE):        # NaN, infinity, out of range
             raise ValueError
     except ValueError:
         _raise_first_bad_row(tokens, rows, n_channels)
@@ -505,13 +540,13 @@ def read(path: str | os.PathLike, *, scale: float | None = None, up_axis: str = 
     except FileNotFoundError:
         raise FileNotFoundError(f"{path_s}: no such BVH file") from None
     except IsADirectoryError:
-        raise FileFormatError(path_s, "is a directory, expected a BVH file") from None
+        raise FileFormatError(path_s, "is a folder, expected a .bvh file") from None
     if b"\x00" in raw:
         raise FileFormatError(path_s, "contains NUL bytes: a binary file, expected BVH text", line=1)
     tokens = _Tokens(path_s, _split_lines(raw))
     joints = _parse_hierarchy(tokens)
     n_channels = sum(len(j.channels) for j in joints)
-    values, frame_time = _parse_motion(tokens, n_channels)
+    values, frame_time = _parse_motion(tokens, n_channels, len(joints))
     rest = _rest_points(tokens, joints)
     height = float(np.ptp(rest[:, 1 if up_axis == "y" else 2]))
     if scale is None:

@@ -37,8 +37,11 @@ Reading
 quaternions; Euler columns are optional and, when present, must describe the same
 rotations (an angle edited in a spreadsheet without its quaternion is an error, not
 silently ignored).  The frame rate comes from ``time_s`` (or ``fps=``).  Problems raise
-:class:`humocap.errors.FileFormatError` naming the file, line and column.  The file is
-written atomically (:func:`humocap.io.files.atomic_write_text`).
+:class:`humocap.errors.FileFormatError` naming the file, line and column: text that is not
+UTF-8, a value beyond ±:data:`humocap.io.bvh.MAX_VALUE` (out of range), more rows than
+:func:`humocap.io.bvh.frame_limit` allows for the skeleton (frames × joints × 32 bytes ≤
+:data:`humocap.io.bvh.MAX_MOTION_BYTES`; refused while reading, before the rows are
+kept).  The file is written atomically (:func:`humocap.io.files.atomic_write_text`).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ import csv
 import io
 import math
 import os
+import re
 
 import numpy as np
 
@@ -54,13 +58,14 @@ from ..errors import FileFormatError, HumocapError
 from ..motion import Motion
 from ..rotations import quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .bvh import NICE_FPS, _unwrapped_angles
+from .bvh import MAX_MOTION_BYTES, MAX_VALUE, NICE_FPS, _unwrapped_angles, frame_limit
 from .files import atomic_write_text
 
 __all__ = ["save_csv", "load_csv"]
 
 _QUAT = ("qw", "qx", "qy", "qz")
 _POSITION = ("x_m", "y_m", "z_m")
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 #: Largest angle (radians) between a row's Euler angles and its quaternion on reading.
 _EULER_TOLERANCE = 1e-6
 
@@ -169,16 +174,15 @@ def load_csv(path: str | os.PathLike, skeleton: Skeleton, *, fps: float | None =
                             or not math.isfinite(fps) or fps <= 0):
         raise HumocapError(f"fps: expected a positive frame rate, got {fps!r}")
     p = os.fspath(path)
-    with open(p, newline="", encoding="utf-8-sig") as f:   # -sig: a BOM from a spreadsheet
-        rows = list(csv.reader(f))
-    if not rows or not rows[0]:
+    rows = csv.reader(io.StringIO(_text(p), newline=""))
+    header = _next_row(p, rows)
+    if not header:
         raise FileFormatError(p, "the file is empty; expected a header row", line=1)
-    header = rows[0]
     if len(header) == 1 and ";" in header[0]:
         raise FileFormatError(p, "the header has ';' but no ',' between columns: the file was "
                               "saved with another list separator; save it comma-separated", line=1)
     columns = _columns(p, header, skeleton)
-    values, lines = _numbers(p, rows[1:], len(header))                  # (F, C), (F,)
+    values, lines = _numbers(p, rows, header, frame_limit(len(skeleton)))    # (F, C), (F,)
     if not len(values):
         raise FileFormatError(p, "no rows of values after the header", line=2)
     frames, times = values[:, columns["frame"]], values[:, columns["time_s"]]
@@ -248,22 +252,57 @@ def _columns(path: str, header: list[str], skeleton: Skeleton) -> dict[str, int]
     return index
 
 
-def _numbers(path: str, rows: list[list[str]], width: int) -> tuple[np.ndarray, list[int]]:
-    """The rows as floats (F, width) and their 1-based line numbers; blank lines are skipped."""
+def _text(path: str) -> str:
+    """The file as text: UTF-8, with or without a BOM (a spreadsheet's)."""
+    try:
+        raw = open(path, "rb").read()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such CSV file") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "is a folder, expected a .csv file") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise FileFormatError(path, f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset "
+                              f"{exc.start} (save the file as UTF-8)", line=line) from None
+
+
+def _next_row(path: str, rows) -> list[str] | None:
+    """The next row of the csv reader ``rows`` (None at the end), its errors named."""
+    try:
+        return next(rows, None)
+    except csv.Error as exc:                      # a NUL byte, a field over csv's size limit
+        raise FileFormatError(path, f"not a CSV row: {exc}", line=rows.line_num) from None
+
+
+def _numbers(path: str, rows, header: list[str], limit: int) -> tuple[np.ndarray, list[int]]:
+    """The rows after the header as floats (F, width) and their 1-based line numbers; blank
+    lines are skipped; more than ``limit`` rows are refused before they are kept."""
+    width = len(header)
     out, lines = [], []
-    for line, row in enumerate(rows, start=2):
+    while (row := _next_row(path, rows)) is not None:
+        line = rows.line_num
         if not row or (len(row) == 1 and not row[0].strip()):
             continue
         if len(row) != width:
             raise FileFormatError(path, f"expected {width} values (one per column), got {len(row)}",
                                   line=line)
+        if len(out) == limit:
+            raise FileFormatError(path, f"more than the limit of {limit} rows (frames) for this "
+                                  f"skeleton (frames × joints × 32 bytes ≤ MAX_MOTION_BYTES = "
+                                  f"{MAX_MOTION_BYTES // 2**20} MiB)", line=line)
         try:
-            numbers = [float(v) for v in row]
+            numbers = np.array([float(v) for v in row])
         except ValueError:
-            bad = next(v for v in row if not _is_float(v))
-            raise FileFormatError(path, f"expected a number, got {bad!r}", line=line) from None
-        if not all(math.isfinite(v) for v in numbers):
-            raise FileFormatError(path, "NaN and infinity are not allowed", line=line)
+            k, bad = next((k, v) for k, v in enumerate(row) if not _is_float(v))
+            raise FileFormatError(path, f"expected a number, got {bad[:40]!r}", line=line,
+                                  field=header[k]) from None
+        if not np.all(np.abs(numbers) <= MAX_VALUE):
+            k = int(np.flatnonzero(~(np.abs(numbers) <= MAX_VALUE))[0])
+            why = ("NaN and infinity are not allowed" if _NON_FINITE.fullmatch(row[k].strip()) else
+                   f"{row[k][:40]} is out of range (expected at most {MAX_VALUE:g} in magnitude)")
+            raise FileFormatError(path, f"column {header[k]!r}: {why}", line=line, field=header[k])
         out.append(numbers)
         lines.append(line)
     return np.array(out, dtype=float).reshape(-1, width), lines
