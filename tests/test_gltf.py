@@ -207,6 +207,9 @@ def exports(folder: Path) -> dict[str, Path]:
         "one_key.glb": (sk, single),
         "stretch.gltf": (sk, stretch_motion()),
         "cmu_walk.glb": (cmu_sk, cmu),
+        # a sampled motion with the method humocap export passes (the CLI's default)
+        "cmu_walk_method.gltf": (cmu_sk, cmu, "slerp"),
+        "cmu_walk_spline.glb": (cmu_sk, cmu, "spline"),
         "sphere.glb": (ball, Motion(np.zeros((2, 3)), np.tile([1.0, 0, 0, 0], (2, 2, 1)), 10, ball)),
     }
     out = {}
@@ -229,7 +232,8 @@ def validation(exported) -> dict[str, dict]:
 
 @pytest.mark.parametrize("name", ["humanoid.glb", "humanoid.gltf", "keys.glb", "keys.gltf",
                                   "keys_spline.glb", "one_key.glb", "stretch.gltf",
-                                  "cmu_walk.glb", "sphere.glb"])
+                                  "cmu_walk.glb", "cmu_walk_method.gltf", "cmu_walk_spline.glb",
+                                  "sphere.glb"])
 def test_khronos_validator_reports_no_errors_and_no_warnings(validation, name):
     report = validation[name]
     summary = (f"{name}: validator {report['validatorVersion']}: {report['numErrors']} errors, "
@@ -260,9 +264,11 @@ def frame_times(motion: Motion | KeyframeSet) -> np.ndarray:
     return np.arange(n) / motion.fps
 
 
-@pytest.mark.parametrize("name", ["humanoid.glb", "humanoid.gltf", "stretch.gltf", "cmu_walk.glb"])
+@pytest.mark.parametrize("name", ["humanoid.glb", "humanoid.gltf", "stretch.gltf", "cmu_walk.glb",
+                                  "cmu_walk_method.gltf", "cmu_walk_spline.glb"])
 def test_pygltflib_read_back_reproduces_the_motion(exported, name):
-    sk, motion = {"cmu_walk.glb": cmu_walk(), "stretch.gltf": (Skeleton.humanoid(), stretch_motion())
+    sk, motion = {"cmu_walk.glb": cmu_walk(), "stretch.gltf": (Skeleton.humanoid(), stretch_motion()),
+                  "cmu_walk_method.gltf": cmu_walk(), "cmu_walk_spline.glb": cmu_walk(),
                   }.get(name, (Skeleton.humanoid(), humanoid_keys().interpolate("slerp")))
     f = GltfFile(exported[name])
     assert [n.name for n in f.gltf.nodes] == list(sk.joint_names)
@@ -334,6 +340,19 @@ def test_translation_channels_exactly_where_offsets_move(exported):
     assert moving == sorted([0] + [sk.index(n) for n in ("l_elbow", "r_elbow", "skullbase")])
     f = GltfFile(exported["humanoid.glb"])
     assert [j for j, path in f.channels() if path == "translation"] == [0]
+
+
+def test_a_motion_with_a_method_is_written_frame_by_frame(exported, tmp_path):
+    """``humocap export CLIP.bvh --to OUT.glb`` passes the default method with a Motion:
+    the file is the motion's own, every frame (the same bytes as without a method)."""
+    sk, motion = cmu_walk()
+    for name in ("a.glb", "a.gltf"):
+        gltf.save(tmp_path / name, sk, motion)
+        for method in ("slerp", "spline"):
+            gltf.save(tmp_path / f"{method}_{name}", sk, motion, method=method)
+            assert (tmp_path / f"{method}_{name}").read_bytes() == (tmp_path / name).read_bytes()
+    f = GltfFile(exported["cmu_walk_method.gltf"])
+    assert f.gltf.accessors[f.gltf.animations[0].samplers[0].input].count == len(motion)
 
 
 # ============================================================================ conventions
@@ -435,8 +454,8 @@ def test_errors(tmp_path):
     walk = tmp_path / "walk.glb"
     with pytest.raises(HumocapError, match=r"\.glb or \.gltf"):
         gltf.save(tmp_path / "walk.fbx", sk, motion)
-    with pytest.raises(HumocapError, match="KeyframeSet only"):
-        gltf.save(walk, sk, motion, method="slerp")
+    with pytest.raises(HumocapError, match="method: expected one of"):
+        gltf.save(walk, sk, motion, method="cubic")
     with pytest.raises(HumocapError, match="method: expected one of"):
         gltf.save(walk, sk, keys, method="cubic")
     with pytest.raises(HumocapError, match="has 16 joints, the skeleton has 31"):

@@ -32,7 +32,8 @@ file to move around and no sidecar ``.bin`` to lose), chosen by the path's exten
   more than :data:`humocap.motion.NEAR_HALF_TURN` (170°), so that no segment is near the
   half turn at which the way round depends on rounding (the midpoint lies on humocap's
   slerp arc, so the motion is unchanged).  Any other ``method`` is baked: the motion
-  interpolated at every frame.
+  interpolated at every frame.  A :class:`humocap.Motion` (a sampled animation, e.g. a
+  BVH clip) is written frame by frame, with or without a ``method``.
 
 Clients
 -------
@@ -110,15 +111,17 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeS
         A Motion is written frame by frame.  A KeyframeSet is written as its keys (see
         the module notes), or baked with ``method``.
     method : str, optional
-        For a KeyframeSet only: ``"slerp"`` (default) writes the keys, glTF's ``LINEAR``
+        For a KeyframeSet: ``"slerp"`` (default) writes the keys, glTF's ``LINEAR``
         sampler being slerp; any other of :data:`humocap.METHODS` writes
-        ``motion.interpolate(method)`` at every frame.
+        ``motion.interpolate(method)`` at every frame.  A Motion is already sampled:
+        every frame is written whatever the (valid) method, as :func:`humocap.io.hanim.save_x3d`
+        does, so one call serves key frames and motions alike (``humocap export``).
 
     Raises
     ------
     HumocapError
         For another extension, a skeleton that does not match the motion, a motion
-        without frames, a ``method`` with a Motion, or an unknown method.
+        without frames, or an unknown method.
 
     Examples
     --------
@@ -157,8 +160,8 @@ def _sampled(motion: Motion | KeyframeSet, method: str | None) -> tuple[np.ndarr
         return frames, motion.interpolate("slerp", frames=frames)
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion or KeyframeSet, got {type(motion).__name__}")
-    if method is not None:
-        raise HumocapError("method: applies to a KeyframeSet only; a Motion is written frame by frame")
+    if method is not None and method not in METHODS:
+        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if not len(motion):
         raise HumocapError("motion: has no frames")
     return np.arange(len(motion), dtype=float), motion
