@@ -512,6 +512,19 @@ def test_bad_arguments_to_load_are_humocap_errors(tmp_path):
         bvh.load(path, scale=0)
     with pytest.raises(FileNotFoundError, match="no such BVH file"):
         bvh.load(tmp_path / "missing.bvh")
+    with pytest.raises(FileFormatError, match="is a folder, expected a .bvh file"):
+        bvh.load(tmp_path)
+
+
+def test_the_frame_limit_follows_from_the_memory_budget(tmp_path, monkeypatch):
+    """frames × joints × 32 bytes ≤ MAX_MOTION_BYTES, checked at 'Frames:' before the values."""
+    assert bvh.frame_limit(16) * 16 * 32 == bvh.MAX_MOTION_BYTES == 512 * 2**20
+    assert bvh.frame_limit(3) == bvh.MAX_MOTION_BYTES // 96
+    monkeypatch.setattr(bvh, "MAX_MOTION_BYTES", 3 * 32 * 2)          # 2 frames of 3 joints
+    path = write(tmp_path, "small.bvh", "\n".join(SMALL) + "\n")
+    with pytest.raises(FileFormatError, match="'Frames: 3' is more than the limit of 2 frames") as caught:
+        bvh.load(path)
+    assert caught.value.line == at(SMALL, "Frames:")
 
 
 # ============================================================================ bad files
@@ -637,6 +650,14 @@ BAD_FILES = {
                       + SMALL[at(SMALL, "MOTION") - 1:], at(SMALL, "MOTION"),
                       r"got a second ROOT \(files with several skeletons are not supported\)"),
     "a binary file": (["HIERARCHY\x00\x01"], 1, r"NUL bytes"),
+    # issue 13: int() of 5000 digits raised a raw ValueError (Exceeds the limit (4300 digits))
+    "a 5000-digit frame count": (edit(SMALL, "Frames:", "Frames: " + "9" * 5000), at(SMALL, "Frames:"),
+                                 r"'Frames: 99999999999999999999…' is more than the limit of 5592405 "
+                                 r"frames for 3 joints \(frames × joints × 32 bytes ≤ MAX_MOTION_BYTES"),
+    "a frame count over the memory budget": (edit(SMALL, "Frames:", "Frames: 5592406"), at(SMALL, "Frames:"),
+                                             r"more than the limit of 5592405 frames for 3 joints"),
+    "a value out of range": (SMALL[:-1] + [SMALL[-1].replace("20", "1e308")], LAST,
+                             r"got '1e308', which is out of range \(expected at most 1e\+09"),
 }
 
 

@@ -971,6 +971,28 @@ def test_bad_import_arguments(tmp_path):
         hanim.load_x3d(data_file(LOA1), fps=0)
     with pytest.raises(FileNotFoundError):
         hanim.load_x3d(tmp_path / "missing.x3d")
+    with pytest.raises(FileFormatError, match="is a folder, expected an .x3d file") as caught:
+        hanim.load_x3d(tmp_path)                           # issue 13: was IsADirectoryError
+    assert caught.value.path == str(tmp_path)
+
+
+@pytest.mark.parametrize("suffix", SAVERS)
+def test_a_chain_of_1000_joints_is_written_without_recursion(tmp_path, suffix):
+    """Issue 13: the serialisers recursed once per joint level (RecursionError at 1,000)."""
+    n = 1000
+    chain = Skeleton(tuple(f"j{i}" for i in range(n)), np.arange(n) - 1, np.tile([0, 0.01, 0], (n, 1)))
+    bend = np.tile([1.0, 0, 0, 0], (2, n, 1))
+    bend[1, :, :] = quat_from_axis_angle([0, 0, 1], np.radians(0.3))
+    motion = Motion(np.zeros((2, 3)), bend, 10, chain)
+    path = tmp_path / f"chain{suffix}"
+    SAVERS[suffix](path, chain, motion)
+    text = path.read_text()
+    assert text.count("DEF hanim_j999 Joint" if suffix == ".wrl" else "DEF='hanim_j999'") == 1
+    assert max(len(line) - len(line.lstrip(" ")) for line in text.splitlines()) <= 2 * 64 + 4
+    if suffix == ".x3d":                                   # and it reads back, every joint
+        back = hanim.read_x3d(path, skeleton=chain)
+        assert len(back.info.matched) == n
+        assert_quat_equal(back.keys[1].rotations, bend[1], atol=1e-12)
 
 
 # ============================================================================ fuzzing

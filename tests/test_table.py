@@ -210,6 +210,11 @@ def replace_cell(lines, line, column, value):
     (lambda ls: ls[:3] + [ls[3] + ",1"] + ls[4:], "expected 117 values", 4),
     (lambda ls: replace_cell(ls, 3, "l_hip.qy", "zero"), "expected a number, got 'zero'", 3),
     (lambda ls: replace_cell(ls, 4, "l_hip.qy", "nan"), "NaN", 4),
+    # issue 13: 1e308 was reported as "a quaternion has zero norm"
+    (lambda ls: replace_cell(ls, 4, "l_hip.qy", "1e308"),
+     r"column 'l_hip.qy': 1e308 is out of range \(expected at most 1e\+09", 4),
+    (lambda ls: replace_cell(ls, 3, "HumanoidRoot.x_m", "-2e9"), "column 'HumanoidRoot.x_m': -2e9 is out of range", 3),
+    (lambda ls: replace_cell(ls, 3, "l_hip.qy", "1" * 5000), "column 'l_hip.qy': 1111.* is out of range", 3),
     (lambda ls: replace_cell(ls, 4, "frame", "7"), "column 'frame': expected 2, got 7", 4),
     (lambda ls: replace_cell(ls, 4, "time_s", "0.5"), "column 'time_s'", 4),
     (lambda ls: replace_cell(ls, 5, "l_hip.rx_deg", "12.5"), "l_hip: the Euler angles and the quaternion", 5),
@@ -236,3 +241,41 @@ def test_bad_arguments():
         table.load_csv("m.csv", Skeleton.humanoid(), fps=0)
     with pytest.raises(FileNotFoundError):
         table.load_csv("/nonexistent/m.csv", Skeleton.humanoid())
+
+
+def test_text_that_is_not_utf8_names_the_file_and_line(tmp_path):
+    """Issue 13: a Latin-1 cell gave a raw UnicodeDecodeError."""
+    path = tmp_path / "m.csv"
+    table.save_csv(path, small_motion())
+    lines = path.read_bytes().split(b"\n")
+    lines[3] = lines[3] + b"\xe9"                          # 'é' in Latin-1
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(FileFormatError, match=r"not UTF-8 text: byte 0xe9") as err:
+        table.load_csv(path, small_motion().skeleton)
+    assert err.value.path == str(path) and err.value.line == 4
+
+
+def test_a_cell_over_the_csv_field_limit_is_a_file_format_error(tmp_path):
+    path = tmp_path / "m.csv"
+    table.save_csv(path, small_motion())
+    path.write_bytes(path.read_bytes().replace(b"\n1,", b"\n" + b"1" * 200_000 + b",", 1))
+    with pytest.raises(FileFormatError, match="not a CSV row: field larger than field limit") as err:
+        table.load_csv(path, small_motion().skeleton)
+    assert err.value.line == 3
+
+
+def test_a_folder_is_a_file_format_error(tmp_path):
+    with pytest.raises(FileFormatError, match="is a folder, expected a .csv file"):
+        table.load_csv(tmp_path, Skeleton.humanoid())
+
+
+def test_rows_beyond_the_frame_limit_are_refused_while_reading(tmp_path, monkeypatch):
+    """frames × joints × 32 bytes ≤ bvh.MAX_MOTION_BYTES: the limit is named, with the line."""
+    from humocap.io import bvh
+    motion = small_motion(n=5)
+    path = tmp_path / "m.csv"
+    table.save_csv(path, motion)
+    monkeypatch.setattr(bvh, "MAX_MOTION_BYTES", 32 * len(motion.skeleton) * 3)    # 3 frames
+    with pytest.raises(FileFormatError, match=r"more than the limit of 3 rows .*MAX_MOTION_BYTES") as err:
+        table.load_csv(path, motion.skeleton)
+    assert err.value.line == 5                               # the 4th row of values
