@@ -91,7 +91,7 @@ from ..skeleton import Skeleton
 from .files import atomic_write_text
 
 __all__ = ["load", "read", "save", "BvhFile", "BvhInfo", "CHANNEL_NAMES", "UNIT_GUESSES",
-           "NICE_FPS", "MAX_MOTION_BYTES", "MAX_VALUE", "frame_limit"]
+           "NICE_FPS", "MAX_JOINTS", "MAX_MOTION_BYTES", "MAX_VALUE", "frame_limit"]
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -122,6 +122,11 @@ MAX_MOTION_BYTES = 512 * 2**20
 #: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
 #: corrupt cell, and would overflow when squared or summed.
 MAX_VALUE = 1e9
+
+
+#: Most joints read from a BVH file: more than any rig has (fingers and face rigs have a few
+#: hundred), and the most that load in well under a second.
+MAX_JOINTS = 4096
 
 
 def frame_limit(n_joints: int) -> int:
@@ -319,6 +324,8 @@ def _open_joint(tokens: _Tokens, joints: list[_Joint], seen: dict[str, int], kin
         raise tokens.fail(f"duplicate joint name {name!r} (first on line {seen[name]}); "
                           "expected unique names", line)
     seen[name] = line
+    if len(joints) == MAX_JOINTS:
+        raise tokens.fail(f"more than the limit of {MAX_JOINTS} joints (MAX_JOINTS)", line)
     tokens.keyword("{", f"'{{' after {kind} {name}")
     tokens.keyword("OFFSET", f"OFFSET first in {name}")
     joint = _Joint(name, parent, line, tokens.numbers(3, f"OFFSET of {name}"))

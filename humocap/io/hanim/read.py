@@ -290,13 +290,13 @@ def _cycle_interval(reader: _Reader, doc: _Doc, interp: _El) -> float:
     if "cycleInterval" in sensor.attrs:
         value = float(reader.fixed(sensor, "cycleInterval", 1, 1.0))
     else:
-        value = _proto_value(reader, doc.root, sensor, "cycleInterval", 1.0)
+        value = _proto_value(reader, doc, sensor, "cycleInterval", 1.0)
     if value <= 0:
         raise reader.fail(sensor, "cycleInterval", f"expected a positive time, got {value!r}")
     return value
 
 
-def _proto_value(reader: _Reader, root: _El, el: _El, node_field: str, default: float) -> float:
+def _proto_value(reader: _Reader, doc: _Doc, el: _El, node_field: str, default: float) -> float:
     """A field connected by IS to a prototype field: the instance's value, else the default."""
     connects = [c for is_ in el.children if is_.tag == "IS" for c in is_.children
                 if c.tag == "connect" and c.attrs.get("nodeField") == node_field]
@@ -304,11 +304,10 @@ def _proto_value(reader: _Reader, root: _El, el: _El, node_field: str, default: 
     if not connects or declare is None:
         return default
     proto_field = connects[0].attrs.get("protoField", "")
-    for inst in root.iter():
-        if inst.tag == "ProtoInstance" and inst.attrs.get("name") == declare.attrs.get("name"):
-            for fv in inst.children:
-                if fv.tag == "fieldValue" and fv.attrs.get("name") == proto_field:
-                    return float(reader.fixed(fv, "value", 1, default))
+    for inst in doc.instances.get(declare.attrs.get("name", ""), []):   # (not a scan per field)
+        for fv in inst.children:
+            if fv.tag == "fieldValue" and fv.attrs.get("name") == proto_field:
+                return float(reader.fixed(fv, "value", 1, default))
     for iface in declare.children:
         if iface.tag == "ProtoInterface":
             for f in iface.children:
@@ -412,11 +411,12 @@ class _Doc(NamedTuple):
     joints: list[tuple[_El, dict[str, str]]]  # HAnimJoint / Joint ProtoInstance, their fields
     interpolators: list[_El]
     sensors: list[_El]                      # TimeSensors (not USE)
+    instances: dict[str, list[_El]]         # ProtoInstances by prototype name
     meta: dict[str, str]                    # humocap.<name>=<value> strings of the WorldInfo
 
 
 def _scan(root: _El) -> _Doc:
-    doc = _Doc(root, {}, [], [], [], [], {})
+    doc = _Doc(root, {}, [], [], [], [], {}, {})
     for el in root.iter():
         if "DEF" in el.attrs:
             doc.defs.setdefault(el.attrs["DEF"], el)
@@ -428,6 +428,8 @@ def _scan(root: _El) -> _Doc:
             doc.interpolators.append(el)
         elif el.tag == "TimeSensor":
             doc.sensors.append(el)
+        elif el.tag == "ProtoInstance":
+            doc.instances.setdefault(el.attrs.get("name", ""), []).append(el)
         elif el.tag == "WorldInfo":
             doc.meta.update(re.findall(r'humocap\.(\w+)=([^"]*)', el.attrs.get("info", "")))
         fields = _joint_fields(el)
