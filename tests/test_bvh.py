@@ -516,6 +516,17 @@ def test_bad_arguments_to_load_are_humocap_errors(tmp_path):
         bvh.load(tmp_path)
 
 
+def test_more_joints_than_max_joints_are_refused_quickly(tmp_path):
+    """Found by tests/test_fuzz.py: 200,000 nested joints took 30 s to read."""
+    n = bvh.MAX_JOINTS + 1
+    body = "".join(f"JOINT n{k}\n{{\nOFFSET 0 1 0\n" for k in range(n - 1)) + "}\n" * (n - 1)
+    lines = SMALL[:5] + body.splitlines() + SMALL[5:]
+    path = write(tmp_path, "many.bvh", "\n".join(lines) + "\n")
+    with time_limit(5.0), pytest.raises(FileFormatError, match="more than the limit of 4096 joints") as caught:
+        bvh.load(path)
+    assert caught.value.line == 5 + 3 * bvh.MAX_JOINTS - 2       # the JOINT line of joint 4097
+
+
 def test_the_frame_limit_follows_from_the_memory_budget(tmp_path, monkeypatch):
     """frames × joints × 32 bytes ≤ MAX_MOTION_BYTES, checked at 'Frames:' before the values."""
     assert bvh.frame_limit(16) * 16 * 32 == bvh.MAX_MOTION_BYTES == 512 * 2**20

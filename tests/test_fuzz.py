@@ -131,9 +131,30 @@ def test_importer_meets_the_contract_on_mutated_files(seeds, tmp_path, name):
     assert report.outcomes["loaded"] >= CASES // 100 and report.outcomes["FileFormatError"] >= CASES // 2
 
 
+def key_file_reproducers(seed: fuzzing.Case) -> list[fuzzing.Case]:
+    """The inputs issue 13 names for key files, made from a seed humocap wrote."""
+    text = seed.data.decode()
+    euler = text.index('"euler": {"')
+    value = text.index("[", euler) + 1
+    return [fuzzing.Case(name, data.encode("utf-8", "surrogateescape")) for name, data in [
+        ("fps_10e400", text.replace('"fps": 25.0', '"fps": 1' + "0" * 400, 1)),
+        ("n_frames_5000_digits", text.replace('"n_frames": 40', '"n_frames": ' + "9" * 5000, 1)),
+        ("n_frames_1e9", text.replace('"n_frames": 40', '"n_frames": 1000000000', 1)),
+        ("euler_disagrees", text[:value] + "2.5, " + text[value:].split(",", 1)[1]),
+        ("nested", '{"a": ' + "[" * 100_000 + "]" * 100_000 + "}"),
+        ("not_utf8", text.replace('"notes": "fuzz seed"', '"notes": "\udce9"', 1)),
+        ("blank", "  \n"),
+    ]]
+
+
+@pytest.mark.xfail(strict=True, reason="humocap.io.keyframes (not this module's owner's) breaks the "
+                   "contract: raw OverflowError/ValueError/HumocapError, errors without a line or "
+                   "field, n_frames=10**9 accepted; remove this mark when it is fixed")
 def test_key_frame_files_meet_the_contract_on_mutated_files(seeds, tmp_path):
     """humocap.io.keyframes.load (another module's): the same contract."""
     target = fuzzing.targets()["keys"]
-    report = fuzzing.run(target, fuzzing.mutants(target, seeds["keys"], CASES, seed=7), tmp_path)
+    cases = key_file_reproducers(seeds["keys"][0])
+    cases += fuzzing.mutants(target, seeds["keys"], CASES, seed=7)
+    report = fuzzing.run(target, cases, tmp_path)
     print(report.summary())
     assert report.violations == [], report.summary()

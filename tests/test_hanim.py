@@ -976,6 +976,27 @@ def test_bad_import_arguments(tmp_path):
     assert caught.value.path == str(tmp_path)
 
 
+def test_a_prototype_animation_in_a_large_document_is_read_in_one_pass(tmp_path, monkeypatch):
+    """Found by tests/test_fuzz.py: every interpolator of a prototype scanned the whole
+    document for its instance (LOA1 in 200,000 nested Groups: 6.5 s, 2.7 s now).  Counted,
+    not timed: the elements the reader walks (its element tree's ``iter``) stay within a
+    few passes over the document, not one per interpolator."""
+    from humocap.io.hanim import read
+    text = data_file(LOA1).read_text()
+    scene = text.index("<Scene>") + len("<Scene>")
+    path = tmp_path / "nested.x3d"
+    n = 20_000
+    path.write_text(text[:scene] + "<Group>" * n + "</Group>" * n + text[scene:])
+    walked = []
+    plain = read._El.iter
+    monkeypatch.setattr(read._El, "iter", lambda self: (walked.append(1) or el for el in plain(self)))
+    with pytest.warns(UserWarning, match="no joint l_midtarsal"):
+        assert hanim.read_x3d(path, fps=12).info.matched == read_loa1().info.matched
+    elements = n + text.count("<") - text.count("</") - text.count("<!") - text.count("<?")
+    print(f"walked {len(walked)} elements for a document of {elements}")
+    assert len(walked) <= 2 * 2 * elements                  # two reads: this file and LOA1's own
+
+
 @pytest.mark.parametrize("suffix", SAVERS)
 def test_a_chain_of_1000_joints_is_written_without_recursion(tmp_path, suffix):
     """Issue 13: the serialisers recursed once per joint level (RecursionError at 1,000)."""
