@@ -976,9 +976,20 @@ def test_bad_import_arguments(tmp_path):
     assert caught.value.path == str(tmp_path)
 
 
+def test_elements_nested_deeper_than_max_depth_are_refused(tmp_path):
+    text = data_file(LOA1).read_text()
+    scene = text.index("<Scene>") + len("<Scene>")
+    path = tmp_path / "deep.x3d"
+    n = hanim.MAX_DEPTH
+    path.write_text(text[:scene] + "<Group>" * n + "</Group>" * n + text[scene:])
+    with time_limit(5.0), pytest.raises(FileFormatError, match="nested more than 10000 deep") as caught:
+        hanim.load_x3d(path)
+    assert caught.value.line == text[:scene].count("\n") + 1
+
+
 def test_a_prototype_animation_in_a_large_document_is_read_in_one_pass(tmp_path, monkeypatch):
     """Found by tests/test_fuzz.py: every interpolator of a prototype scanned the whole
-    document for its instance (LOA1 in 200,000 nested Groups: 6.5 s, 2.7 s now).  Counted,
+    document for its instance (LOA1 after 200,000 Groups: 6.5 s, 2.7 s now).  Counted,
     not timed: the elements the reader walks (its element tree's ``iter``) stay within a
     few passes over the document, not one per interpolator."""
     from humocap.io.hanim import read
@@ -986,7 +997,7 @@ def test_a_prototype_animation_in_a_large_document_is_read_in_one_pass(tmp_path,
     scene = text.index("<Scene>") + len("<Scene>")
     path = tmp_path / "nested.x3d"
     n = 20_000
-    path.write_text(text[:scene] + "<Group>" * n + "</Group>" * n + text[scene:])
+    path.write_text(text[:scene] + "<Group/>" * n + text[scene:])
     walked = []
     plain = read._El.iter
     monkeypatch.setattr(read._El, "iter", lambda self: (walked.append(1) or el for el in plain(self)))

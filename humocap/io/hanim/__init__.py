@@ -39,13 +39,14 @@ Every name is importable from ``humocap.io.hanim`` itself.
 from __future__ import annotations
 
 from .names import HANIM_JOINT_NAMES, HANIM_VERSION, VRML_PROTOS, X3D_VERSION
-from .read import MAX_FRAMES, HanimFile, HanimImportInfo, load_x3d, read_x3d
+from .read import MAX_DEPTH, MAX_FRAMES, HanimFile, HanimImportInfo, load_x3d, read_x3d
 from .write import MAX_ARC, save_vrml, save_x3d
 
 __all__ = [
     "HANIM_JOINT_NAMES",
     "HANIM_VERSION",
     "MAX_ARC",
+    "MAX_DEPTH",
     "MAX_FRAMES",
     "VRML_PROTOS",
     "X3D_VERSION",

@@ -53,8 +53,9 @@ read an X3D XML animation into a :class:`~humocap.KeyframeSet`:
 * **Limits.**  Numbers beyond ±:data:`humocap.io.bvh.MAX_VALUE` are refused (no metre,
   radian or fraction is that large), and so is a clip whose frames × joints would take more
   than :data:`humocap.io.bvh.MAX_MOTION_BYTES` once interpolated (32 bytes, one float64
-  quaternion, per joint and frame), or more than :data:`MAX_FRAMES` frames; the error
-  names the limit, before anything that size is allocated.
+  quaternion, per joint and frame), or more than :data:`MAX_FRAMES` frames, and elements
+  nested more than :data:`MAX_DEPTH` deep; the error names the limit, before anything that
+  size is allocated.
 """
 
 from __future__ import annotations
@@ -76,10 +77,12 @@ from ...skeleton import Skeleton
 from ..bvh import MAX_VALUE, frame_limit
 from .names import JointNames, replay
 
-__all__ = ["MAX_FRAMES", "HanimFile", "HanimImportInfo", "load_x3d", "read_x3d"]
+__all__ = ["MAX_DEPTH", "MAX_FRAMES", "HanimFile", "HanimImportInfo", "load_x3d", "read_x3d"]
 
 #: Longest clip :func:`load_x3d` makes (frames); longer cycleInterval × fps is refused.
 MAX_FRAMES = 10_000_000
+#: Deepest nesting of XML elements read (a chain of 1,000 joints nests about 1,010 deep).
+MAX_DEPTH = 10_000
 
 
 class _El:
@@ -139,6 +142,9 @@ def _parse_xml(path: str) -> _El:
                    parser.CurrentLineNumber)
 
     def start(tag, attrs):
+        if len(stack) == MAX_DEPTH:
+            raise fail(f"elements nested more than {MAX_DEPTH} deep (MAX_DEPTH); not read",
+                       parser.CurrentLineNumber)
         el = _El(tag.rpartition(":")[2], attrs, parser.CurrentLineNumber, stack[-1] if stack else None)
         (stack[-1].children if stack else root).append(el)
         stack.append(el)
@@ -154,6 +160,8 @@ def _parse_xml(path: str) -> _El:
         parser.Parse(data, True)
     except expat.ExpatError as exc:
         raise fail(f"not well-formed XML: {expat.errors.messages[exc.code]}", exc.lineno) from None
+    except FileFormatError:                            # from the handlers above, as it is
+        raise
     except (LookupError, ValueError) as exc:           # unknown or unsupported encoding
         raise fail(f"cannot decode the XML: {exc}", 1) from None
     if not root or root[0].tag != "X3D":
