@@ -667,6 +667,9 @@ BAD_FILES = {
                                  r"frames for 3 joints \(frames × joints × 32 bytes ≤ MAX_MOTION_BYTES"),
     "a frame count over the memory budget": (edit(SMALL, "Frames:", "Frames: 5592406"), at(SMALL, "Frames:"),
                                              r"more than the limit of 5592405 frames for 3 joints"),
+    "a 5000-digit channel count": (edit(SMALL, "CHANNELS 3", "\t\tCHANNELS " + "9" * 5000 + " Zrotation"),
+                                   at(SMALL, "CHANNELS 3"),
+                                   r"number of channels from 0 to 6 after CHANNELS, got '99999999999999999999'…"),
     "a value out of range": (SMALL[:-1] + [SMALL[-1].replace("20", "1e308")], LAST,
                              r"got '1e308', which is out of range \(expected at most 1e\+09"),
 }

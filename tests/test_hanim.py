@@ -1098,7 +1098,7 @@ def mutate(text: str, rng: np.random.Generator) -> str:
     return "\n".join(lines)
 
 
-FUZZ_EXAMPLES = 2000
+FUZZ_EXAMPLES = 500       # the bigger, process-isolated campaign: tests/test_fuzz.py, benchmarks/bench_fuzz.py
 
 
 def test_mutated_files_load_or_raise_file_format_error_only(tmp_path):

@@ -54,6 +54,12 @@ naming the file, the line (``.line``, 1-based) and what was expected: a missing
 a non-number, NaN or infinity, a wrong number of values on a line of motion, unbalanced
 braces, a duplicate joint name, a frame count that disagrees with the motion lines.
 
+Limits, checked before anything that size is allocated, each error naming its limit: a
+number beyond ±:data:`MAX_VALUE` is out of range; more than :data:`MAX_JOINTS` joints are
+not read; ``Frames:`` may not exceed :func:`frame_limit` (frames × joints × 32 bytes ≤
+:data:`MAX_MOTION_BYTES`, the memory budget the CSV and H-Anim readers share).  A folder
+is a :class:`~humocap.errors.FileFormatError` ("is a folder").
+
 Writing
 -------
 :func:`save` writes ``HIERARCHY``/``ROOT``/``JOINT``/``End Site``, ``OFFSET``,
@@ -339,9 +345,9 @@ def _open_joint(tokens: _Tokens, joints: list[_Joint], seen: dict[str, int], kin
 def _channels(tokens: _Tokens, name: str) -> tuple[str, ...]:
     _, line = tokens.take("CHANNELS")
     word, count_line = tokens.take("the number of channels after CHANNELS")
-    if not re.fullmatch(r"\d+", word, re.ASCII) or int(word) > 6:
-        raise tokens.fail(f"expected a number of channels from 0 to 6 after CHANNELS, got {word!r}",
-                          count_line)
+    if not re.fullmatch(r"0*[0-6]", word, re.ASCII):     # (no int() of a 5000-digit word)
+        raise tokens.fail(f"expected a number of channels from 0 to 6 after CHANNELS, got "
+                          f"{word[:20]!r}{'…' if len(word) > 20 else ''}", count_line)
     n = int(word)
     channels: list[str] = []
     for k in range(n):
