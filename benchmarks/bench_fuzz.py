@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import re
 import sys
 import tempfile
 from collections import Counter
@@ -34,6 +35,16 @@ from results import machine_info, publish  # noqa: E402
 
 SECTION = "## Fuzzing the importers"
 CASES, QUICK_CASES = 2500, 200
+
+
+def _classes(violations: list[dict]) -> Counter:
+    """Violations grouped by kind, type and message, without the file's path and numbers."""
+    out: Counter = Counter()
+    for v in violations:
+        message = v["message"].split(".json: ", 1)[-1].split(f"{v['case']}", 1)[-1].lstrip(".: ")
+        message = re.sub(r"\d+(\.\d+)?", "N", message.split(" (at ")[0])[:90].replace("|", "/")
+        out[v["kind"], v["type"], message] += 1
+    return out
 
 
 def main() -> int:
@@ -63,9 +74,9 @@ def main() -> int:
         if report.violations:
             failed.append(f"{name}: {len(report.violations)} contract violations "
                           f"({', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))})")
-            example = report.violations[0]
-            notes.append(f"- {name}: {', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))}; e.g. "
-                         f"`{example['type']}`: {example['message'][:160].replace('|', '/')}")
+            notes.append(f"- {name}: {', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))}; by message:")
+            notes += [f"  - {count} × {kind}: `{type_}`: {message}"
+                      for (kind, type_, message), count in _classes(report.violations).most_common(8)]
     mutations = ", ".join(fuzzing.MUTATIONS)
     body = [f"Run {started:%Y-%m-%d %H:%M} UTC: `python benchmarks/bench_fuzz.py --cases {n} --seed "
             f"{args.seed}{' --write' if args.write else ''}`.",

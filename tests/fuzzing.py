@@ -95,7 +95,7 @@ class Report:
 
     def summary(self) -> str:
         lines = [f"{self.target}: {self.tried} files in {self.seconds:.1f} s "
-                 f"(slowest {self.slowest[0]:.2f} s): "
+                 f"(slowest {self.slowest[0]:.2f} s: {self.slowest[1]}): "
                  + ", ".join(f"{k} {v}" for k, v in sorted(self.outcomes.items()))]
         lines += [f"  {v['kind']}: {v['case']}: {v['type']}: {v['message'][:300]} (saved {v['saved']})"
                   for v in self.violations[:20]]
