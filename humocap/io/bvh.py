@@ -152,7 +152,6 @@ _NOT_NUMERIC = re.compile(r"[^0-9eE+\-.\s]")        # a character no number cont
 _NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _FRAMES = re.compile(r"frames\s*:\s*(.*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"frame\s+time\s*:\s*(.*)", re.IGNORECASE)
-_LINE_END = re.compile(r"\r\n|\r|\n")
 _Z_UP_ORDER = str.maketrans("YZ", "ZY")
 
 
@@ -413,15 +412,22 @@ def _parse_motion(tokens: _Tokens, n_channels: int, n_joints: int) -> tuple[np.n
         raise tokens.fail(f"expected a positive frame time after 'Frame Time:', got {word!r}",
                           time_line)
     first = tokens.next_row
-    rows = [(first + i + 1, s) for i, s in enumerate(tokens.lines[first:]) if s.strip()]
+    rows = []                              # (line, text), at most one more than announced
+    for i, s in enumerate(tokens.lines[first:]):
+        if s.strip():
+            rows.append((first + i + 1, s))
+            if len(rows) > n_frames:
+                break
     if n_channels == 0:
         if rows:
             raise tokens.fail("expected no motion values (no joint has channels), got "
                               f"{rows[0][1].split()[0]!r}", rows[0][0])
         return np.zeros((n_frames, 0)), frame_time
     if len(rows) > n_frames:               # before converting more values than announced
+        rest = tokens.lines[rows[-1][0]:]
+        found = len(rows) + sum(map(bool, map(str.strip, rest)))
         raise tokens.fail(f"'Frames: {n_frames}' disagrees with the motion: expected {n_frames} "
-                          f"lines of values, found {len(rows)} (lines {rows[0][0]}–{rows[-1][0]})",
+                          f"lines of values, found {found} (lines {rows[0][0]}–{tokens.last_line})",
                           frames_line)
     words = [s.split() for _, s in rows]
     try:                                   # fast path; any problem → the in-order scan
@@ -457,7 +463,7 @@ def _split_lines(raw: bytes) -> list[str]:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    return _LINE_END.split(text)
+    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")     # LF, CRLF or CR
 
 
 def _guess_scale(path: str, height: float) -> tuple[str, float]:
