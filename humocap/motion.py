@@ -233,8 +233,8 @@ class Motion:
         Per-frame local joint offsets, for skeletons whose joints translate too (BVH
         joints with position channels); ``None`` means the skeleton's rest offsets.
     frames : ndarray, shape (F,), optional
-        The video frame (0-based, possibly fractional) of each sample, strictly
-        increasing; ``None`` means ``0, 1, ..., F - 1``.  A motion sampled at chosen
+        The video frame (0-based, possibly fractional) of each sample; ``None`` means
+        ``0, 1, ..., F - 1``.  A motion sampled at chosen
         frames (``KeyframeSet.interpolate(frames=...)``) keeps them, so its
         :attr:`times` are the video's.
     """
@@ -264,7 +264,7 @@ class Motion:
                 raise HumocapError(f"offsets: expected shape ({len(self.rotations)}, {n}, 3), "
                                    f"got {self.offsets.shape}")
         if self.frames is not None:
-            f = check_times(self.frames, "frames", increasing=True)
+            f = check_times(self.frames, "frames")
             if f.shape != (len(self.rotations),):
                 raise HumocapError(f"frames: expected one frame per sample ({len(self.rotations)}), "
                                    f"got shape {f.shape}")
@@ -277,8 +277,8 @@ class Motion:
 
     @property
     def uniform(self) -> bool:
-        """Whether the samples are consecutive frames (every frame from the first on)."""
-        return self.frames is None or bool(np.all(np.diff(self.frames) == 1.0))
+        """Whether the samples are the frames 0, 1, ..., F - 1 (no :attr:`frames` given)."""
+        return self.frames is None
 
     @property
     def n_frames(self) -> int:
@@ -286,6 +286,13 @@ class Motion:
 
     def __len__(self) -> int:
         return len(self.rotations)
+
+    def check_uniform(self, what: str) -> None:
+        """Raise unless the samples are every frame 0..F-1 (what BVH, CSV and H-Anim's
+        frame-by-frame export store); ``what`` names the format in the message."""
+        if self.frames is not None:
+            raise HumocapError(f"motion: {what} stores every frame from 0, but this motion is sampled at "
+                               "chosen frames (Motion.frames); interpolate it without frames= first")
 
     @property
     def times(self) -> np.ndarray:
@@ -528,13 +535,13 @@ class KeyframeSet:
         Rotations by ``method`` (one of :data:`humocap.interpolation.METHODS`); the root
         translation linearly, or by a C¹ cubic with ``"spline"``.  Frames before the first
         key hold the first key's pose, frames after the last hold the last.  With
-        ``frames`` (strictly increasing, fractional allowed) the motion keeps them as its
+        ``frames`` (any frame numbers, fractional allowed) the motion keeps them as its
         :attr:`Motion.frames`, so its times are the video's.
         """
         method = check_method(method)
         kt, roots, quats, euler = self._stacked()
         t = (np.arange(self.n_frames, dtype=float) if frames is None
-             else check_times(frames, "frames", increasing=True))
+             else check_times(frames, "frames"))
         rot = interpolate_rotations(kt, quats, t, method, order=list(self.skeleton.euler_orders),
                                     key_euler=euler, extrapolate="hold")
         return Motion(interpolate_positions(kt, roots, t, cubic=method == "spline"), rot, self.fps,

@@ -299,7 +299,8 @@ def continuous_euler(q: npt.ArrayLike, orders: str | Sequence[str], start: npt.A
     A decomposition returns the one with the middle angle in its principal range, so a path
     through ``b = ±90°`` jumps by 180° in ``a`` and ``c``.  Here each frame takes the triple
     (continued without 2π jumps) nearest to where the angles would be if they kept their
-    rate.  At gimbal lock only ``a + σc`` (σ = ±1) is defined: the decomposition warns
+    rate (or nearest the last frame's after a jump of over 30° in one sample, as noisy
+    capture has: a rate is not extrapolated from a glitch).  At gimbal lock only ``a + σc`` (σ = ±1) is defined: the decomposition warns
     (:class:`~humocap.errors.GimbalLockWarning`), and the frame takes the split nearest that
     prediction, so a lerp of Euler angles through gimbal lock comes back exactly.
 
@@ -335,6 +336,11 @@ def continuous_euler(q: npt.ArrayLike, orders: str | Sequence[str], start: npt.A
     return out[:, 0] if single else out
 
 
+#: Change of an Euler angle per sample (radians) above which :func:`continuous_euler` stops
+#: predicting by the rate (a jump in noisy data, not a smooth turn).
+_MAX_RATE = np.radians(30.0)
+
+
 def _continuous(q: np.ndarray, order: str, start: np.ndarray | None) -> np.ndarray:
     """:func:`continuous_euler` for (F, J, 4) rotations in one order."""
     if not len(q):
@@ -361,7 +367,11 @@ def _continuous(q: np.ndarray, order: str, start: np.ndarray | None) -> np.ndarr
             at_lock = ref + np.stack([w / 2, _wrap(e[i, :, 1] - ref[:, 1]), s * w / 2], axis=-1)
             cur = np.where(locked[i][:, None], at_lock, cur)
         out[i] = cur
-        rate = cur - prev if i else rate
+        if i:
+            rate = cur - prev
+            # a smooth path keeps its rate; a jump (noisy capture, a glitch) must not be
+            # extrapolated, or the angles run away: continue from the last frame instead
+            rate = np.where(np.abs(rate).max(axis=-1, keepdims=True) > _MAX_RATE, 0.0, rate)
         prev = cur
     return out
 

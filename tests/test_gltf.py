@@ -484,3 +484,21 @@ def test_files_are_replaced_atomically(tmp_path):
         gltf.save(tmp_path / "a.glb", sk, KeyframeSet(sk, 30, 10))
     assert (tmp_path / "a.glb").read_bytes()[:4] == b"glTF"           # untouched by the failure
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.glb", "a.gltf"]   # no temp files
+
+
+def test_a_motion_sampled_at_chosen_frames_is_written_at_those_times(tmp_path):
+    # before: KeyframeSet.interpolate(frames=[10, 20, 30]) said its times were 0, 1/25, 2/25 s
+    from humocap import KeyframeSet, Pose, Skeleton
+    from humocap.io import bvh, gltf
+    sk = Skeleton.humanoid()
+    keys = KeyframeSet(sk, 25, 100)
+    keys.set(0, Pose.rest(sk))
+    keys.set(50, Pose.rest(sk).with_joint(sk, "l_elbow", [-90, 0, 0], degrees=True))
+    motion = keys.interpolate("slerp", frames=[10, 20, 30])
+    out = tmp_path / "sampled.gltf"
+    gltf.save(out, sk, motion)
+    doc = json.loads(out.read_text())
+    times = doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]
+    assert times["min"] == [pytest.approx(0.4)] and times["max"] == [pytest.approx(1.2)]
+    with pytest.raises(HumocapError, match="sampled at chosen frames"):
+        bvh.save(tmp_path / "x.bvh", sk, motion)

@@ -216,7 +216,7 @@ def test_interpolate_at_chosen_frames_keeps_the_video_times(sk):
     full = ks.interpolate("slerp")
     np.testing.assert_array_equal(m.rotations, full.rotations[[10, 20, 30]])
     with pytest.raises(HumocapError, match="frames"):
-        ks.interpolate("slerp", frames=[30, 20])
+        ks.interpolate("slerp", frames=[30, np.nan])
 
 
 def test_snapshot_and_restore_bring_back_keys_and_camera(sk):

@@ -92,6 +92,7 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 from ..motion import Motion
+from ..errors import GimbalLockWarning
 from ..rotations import euler_from_quat, quat_from_euler
 from ..skeleton import Skeleton
 from .files import atomic_write_text
@@ -735,8 +736,9 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion, *,
         if not name or any(c.isspace() or c in "{}" for c in name):
             raise HumocapError(f"skeleton: joint name {name!r} cannot be written to BVH; expected "
                                "one word without braces")
+    motion.check_uniform("a BVH file")
     orders = _channel_orders(skeleton, channel_orders)
-    angles = _unwrapped_angles(skeleton, motion.rotations, orders)
+    angles = unwrapped_angles(skeleton, motion.rotations, orders)
     moving = np.zeros(len(skeleton), dtype=bool)
     moving[0] = True
     if motion.offsets is not None:
@@ -780,19 +782,23 @@ def _channel_orders(skeleton: Skeleton, channel_orders) -> list[str]:
     return orders
 
 
-def _unwrapped_angles(skeleton: Skeleton, rotations: np.ndarray, orders: list[str]) -> np.ndarray:
-    """Euler angles (F, J, 3), degrees, in each joint's order, continuous over frames."""
+def unwrapped_angles(skeleton: Skeleton, rotations: np.ndarray, orders: list[str]) -> np.ndarray:
+    """Euler angles (F, J, 3), degrees, in each joint's order, as BVH and CSV files write
+    them: each angle unwrapped over frames (no step over 180°), the principal branch of the
+    decomposition kept, so every row gives its frame's rotation exactly.  (For smooth paths
+    that should also stay on one branch through gimbal lock, see
+    :func:`humocap.rotations.continuous_euler`.)  One warning names the joints at gimbal lock."""
     angles = np.empty(rotations.shape[:2] + (3,))
     locked = []
     for j, order in enumerate(orders):
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+            warnings.simplefilter("always", GimbalLockWarning)
             angles[:, j] = euler_from_quat(rotations[:, j], order, degrees=True)
         for w in caught:
-            if "gimbal lock" in str(w.message):
+            if issubclass(w.category, GimbalLockWarning):
                 locked.append(skeleton.joint_names[j])
             else:
-                warnings.warn(w.message, stacklevel=3)
+                warnings.warn(w.message, w.category, stacklevel=3)
     if locked:
         warnings.warn(f"gimbal lock in the Euler angles of {', '.join(dict.fromkeys(locked))}: the "
                       "written angles give the exact rotations, but their curves may jump there",

@@ -71,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import HumocapError
 from ..interpolation import METHODS
 from ..motion import NEAR_HALF_TURN, KeyframeSet, Motion
@@ -164,7 +164,10 @@ def _sampled(motion: Motion | KeyframeSet, method: str | None) -> tuple[np.ndarr
         raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if not len(motion):
         raise HumocapError("motion: has no frames")
-    return np.arange(len(motion), dtype=float), motion
+    frames = motion.frame_indices                       # the video's frames (Motion.frames)
+    if np.any(np.diff(frames) <= 0):
+        raise HumocapError("motion: its frames (Motion.frames) must increase for glTF's animation times")
+    return frames, motion
 
 
 def _key_frames(keys: KeyframeSet) -> np.ndarray:

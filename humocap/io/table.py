@@ -58,7 +58,7 @@ from ..errors import FileFormatError, HumocapError
 from ..motion import Motion
 from ..rotations import quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .bvh import MAX_MOTION_BYTES, MAX_VALUE, NICE_FPS, _unwrapped_angles, frame_limit
+from .bvh import MAX_MOTION_BYTES, MAX_VALUE, NICE_FPS, frame_limit, unwrapped_angles
 from .files import atomic_write_text
 
 __all__ = ["save_csv", "load_csv"]
@@ -119,7 +119,7 @@ def save_csv(path: str | os.PathLike, motion: Motion, *, degrees: bool = True) -
     names = sk.joint_names
     unit = "deg" if degrees else "rad"
     moving = _moving_joints(motion)
-    angles = _unwrapped_angles(sk, motion.rotations, list(sk.euler_orders))      # degrees
+    angles = unwrapped_angles(sk, motion.rotations, list(sk.euler_orders))      # degrees
     if not degrees:
         angles = np.radians(angles)
     header = ["frame", "time_s"] + [f"{names[0]}.{c}" for c in _POSITION]
@@ -132,6 +132,7 @@ def save_csv(path: str | os.PathLike, motion: Motion, *, degrees: bool = True) -
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(header)
+    motion.check_uniform("a CSV file")
     frames = np.arange(len(motion))
     writer.writerows([f, f / motion.fps, *row] for f, row in zip(frames.tolist(), values.tolist()))
     atomic_write_text(path, text.getvalue())

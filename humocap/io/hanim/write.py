@@ -60,11 +60,12 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from ... import __version__
+from ..._version import __version__
 from ...errors import HumocapError
-from ...interpolation import METHODS, _shortest, _slerp
+from ... import _quat
+from ...interpolation import METHODS
 from ...motion import KeyframeSet, Motion
-from ...rotations import _angle, axis_angle_from_quat
+from ...rotations import axis_angle_from_quat
 from ...skeleton import Skeleton, forward_kinematics
 from ..files import atomic_write_text
 from .names import HANIM_VERSION, VRML_PROTOS, X3D_VERSION, replay
@@ -261,7 +262,7 @@ def _densify(times: np.ndarray, curve: np.ndarray, tolerance: float,
         if not len(inside):
             break
         played = replay(keys, curve[keys.astype(int)], inside.astype(float), rotation)
-        err = (_angle(played, curve[inside]) if rotation
+        err = (_quat.angle(played, curve[inside]) if rotation
                else np.linalg.norm(played - curve[inside], axis=-1))
         seg = np.searchsorted(keys, inside, side="right") - 1
         bad = err > tolerance
@@ -273,7 +274,7 @@ def _densify(times: np.ndarray, curve: np.ndarray, tolerance: float,
     values = curve[keys.astype(int)]
     if rotation and value_at is not None:
         for _ in range(64):
-            arcs = _angle(values[:-1], values[1:])
+            arcs = _quat.angle(values[:-1], values[1:])
             wide = np.flatnonzero(arcs >= MAX_ARC)
             if not len(wide):
                 break
@@ -310,6 +311,7 @@ def _from_keys(skeleton: Skeleton, keys: KeyframeSet, method: str, angle_toleran
 
 
 def _from_motion(skeleton: Skeleton, motion: Motion) -> _Animation:
+    motion.check_uniform("an H-Anim animation of a motion")
     n = len(motion)
     frames = np.arange(n, dtype=float)
     rot = motion.rotations
@@ -319,7 +321,7 @@ def _from_motion(skeleton: Skeleton, motion: Motion) -> _Animation:
             a = np.clip(np.floor(t).astype(int), 0, n - 1)
             b = np.minimum(a + 1, n - 1)
             q0 = rot[a, j]
-            return _slerp(q0, _shortest(q0, rot[b, j]), t - a)
+            return _quat.slerp(q0, _quat.shortest(q0, rot[b, j]), t - a)
         return value_at
 
     rotations = {j: _densify(frames, rot[:, j], np.inf, halfway(j)) for j in range(len(skeleton))}
