@@ -8,6 +8,7 @@ frame it got.  Real footage comes from ../shared/data (see its MANIFEST.md).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import gc
 import math
@@ -27,6 +28,8 @@ import pytest
 
 from humocap.errors import FileFormatError, HumocapError
 from humocap.video import VideoSource, write_video
+from humocap.video import count as video_count
+from humocap.video.proxy import default_proxy_mb
 
 REAL_CAPTURE = cv2.VideoCapture  # before any test replaces it
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -187,12 +190,13 @@ def test_reading_on_does_not_seek(monkeypatch, tmp_path):
     monkeypatch.setattr(cv2, "VideoCapture", functools.partial(
         FaultyCapture, on_seek=seeks.append))
     with VideoSource(path, cache_mb=0) as src:
-        src.frame(20)
-        assert seeks == [20]
+        src.frame(20)  # opening leaves the decoder at frame 2: it may decode on to 20
+        assert seeks in ([], [20])
+        before = list(seeks)
         assert [index_of(src.frame(i)) for i in range(21, 30)] == list(range(21, 30))
-        assert seeks == [20], "reading on does not seek"
+        assert seeks == before, "reading on does not seek"
         assert index_of(src.frame(3)) == 3
-        assert seeks == [20, 3], "going back seeks"
+        assert seeks == [*before, 3], "going back seeks"
 
 
 def test_a_jump_ahead_decodes_on_when_that_is_cheaper_than_a_seek(monkeypatch):
@@ -206,12 +210,14 @@ def test_a_jump_ahead_decodes_on_when_that_is_cheaper_than_a_seek(monkeypatch):
     monkeypatch.setattr(cv2, "VideoCapture", functools.partial(
         FaultyCapture, on_seek=seeks.append))
     with VideoSource(path, cache_mb=0) as src:
-        src.frame(100)
+        src.frame(100)  # from frame 2, where opening leaves the decoder: a seek or not
+        before = list(seeks)
+        assert before in ([], [100])
         assert np.array_equal(src.frame(160), reference[160])
-        assert seeks == [100]
+        assert seeks == before
         src.frame(5)
         assert np.array_equal(src.frame(190), reference[190])
-        assert seeks == [100, 5, 190]
+        assert seeks == [*before, 5, 190]
 
 
 def test_frames_can_be_read_from_several_threads(tmp_path, rng):
@@ -349,6 +355,21 @@ def test_index_must_be_an_integer(clip):
         assert index_of(src[np.int64(3)]) == 3
         with pytest.raises(TypeError):
             src.frame(2.0)
+
+
+@pytest.mark.parametrize("bad", [1.0, True, np.True_, "3", np.float64(2.0), None],
+                         ids=repr)
+def test_a_frame_index_that_is_not_an_integer_is_a_clear_error(clip, bad):
+    """frame(1.0) used to give a bare TypeError from operator.index, and frame(True) was
+    frame 1.  Every entry point that takes a frame index refuses them, naming the file
+    and the value."""
+    message = rf"{re.escape(clip.name)}: frame: expected an integer index, got {re.escape(repr(bad))}"
+    with VideoSource(clip) as src:
+        for call in (src.frame, src.preview, src.__getitem__, lambda i: src.frames([0, i])):
+            with pytest.raises(HumocapError, match=message) as caught:
+                call(bad)
+            assert isinstance(caught.value, TypeError), "still a TypeError, as before"
+        assert index_of(src.frame(1)) == 1, "the source still works"
 
 
 def test_closed_source_refuses_frames(clip):
@@ -524,11 +545,12 @@ def test_proxy_memory_fits_the_session_budget(real_proxy):
     src, _ = real_proxy
     info = src.proxy_info()
     assert (info.done, info.total, info.size, info.quality) == (205, 205, (1280, 720), 90)
-    assert info.nbytes == sum(jpeg.nbytes for jpeg in src._proxy.frames)
-    per_frame = info.nbytes / info.done
+    per_frame = info.disk_nbytes / info.done
     assert 60e3 < per_frame < 160e3, per_frame
-    session_mb = (SESSION_FRAMES * per_frame + VideoSource(src.path).cache_info().max_nbytes
-                  ) / 2**20
+    assert info.nbytes <= info.max_nbytes == int(default_proxy_mb() * 2**20)
+    # memory: the proxy's cap, whatever the length, and a full frame cache
+    session_mb = (min(SESSION_FRAMES * per_frame, info.max_nbytes)
+                  + VideoSource(src.path).cache_info().max_nbytes) / 2**20
     assert session_mb < 0.6 * SESSION_BUDGET_MB, f"{session_mb:.0f} MiB"
     assert src.cache_info().nbytes == 0, "the proxy is not in the frame cache"
 
@@ -614,7 +636,7 @@ def test_image_folder_needs_no_proxy(tmp_path):
         src.start_proxy()
         assert calls == [(5, 5), (5, 5)]
         assert src.preview(2) is src.frame(2)
-        assert src.proxy_info() == (5, 5, 0, (WIDTH, HEIGHT), None, 0.0, None)
+        assert src.proxy_info() == (5, 5, 0, (WIDTH, HEIGHT), None, 0.0, None, 0, 0)
         assert not any(t.name.startswith("humocap proxy") for t in threading.enumerate())
 
 
@@ -780,7 +802,9 @@ def test_proxy_max_side_bounds_the_stored_size_and_preview_is_full_size():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"proxy_quality": 0}, "proxy_quality"), ({"proxy_quality": 90.0}, "proxy_quality"),
-    ({"proxy_max_side": 8}, "proxy_max_side"), ({"on_progress": 3}, "on_progress")])
+    ({"proxy_max_side": 8}, "proxy_max_side"), ({"on_progress": 3}, "on_progress"),
+    ({"proxy_mb": -1}, "proxy_mb"), ({"proxy_mb": True}, "proxy_mb"),
+    ({"proxy_dir": "/no/such/folder"}, "proxy_dir: /no/such/folder")])
 def test_bad_proxy_arguments_are_errors(clip, kwargs, match):
     with pytest.raises(HumocapError, match=match):
         VideoSource(clip, **kwargs)
@@ -790,6 +814,200 @@ def test_wait_proxy_before_start_proxy_is_an_error(tmp_path):
     path = write_clip(tmp_path / "clip", "avi", [synthetic_frame(i) for i in range(3)])
     with VideoSource(path) as src, pytest.raises(HumocapError, match="start_proxy"):
         src.wait_proxy()
+
+
+# --- opening: the frame count --------------------------------------------------------
+
+def in_count_thread() -> bool:
+    return threading.current_thread().name.startswith("humocap count")
+
+
+class CountingCapture(FaultyCapture):
+    """A capture that counts the frames it decodes (``grab`` and ``read``) across all
+    captures; in the counting pass's thread it can wait for `gate` before each frame and
+    stop decoding after `limit` frames (a file shorter than its header says)."""
+
+    decoded = 0
+    gate: threading.Event | None = None
+    limit: int | None = None
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._mine = 0
+
+    def _allow(self) -> bool:
+        if in_count_thread():
+            if self.gate is not None:
+                self.gate.wait(20)          # hang guard: a failing test cannot hang
+            if self.limit is not None and self._mine >= self.limit:
+                return False
+            self._mine += 1
+        type(self).decoded += 1
+        return True
+
+    def grab(self):
+        return self._allow() and self._cap.grab()
+
+    def read(self):
+        return self._cap.read() if self._allow() else (False, None)
+
+
+def counting_capture(monkeypatch, **attrs) -> type[CountingCapture]:
+    cls = type("Counting", (CountingCapture,), {"decoded": 0, **attrs})
+    monkeypatch.setattr(cv2, "VideoCapture", cls)
+    return cls
+
+
+@pytest.mark.parametrize("kind", ["mp4", "avi"])
+def test_opening_reads_the_index_not_every_frame(monkeypatch, tmp_path, kind):
+    """VideoSource() used to decode the whole file to count its frames (24 s for a minute
+    of 720p).  An MP4 or AVI whose index lists every frame opens after decoding two."""
+    n = 300
+    path = write_clip(tmp_path / "clip", kind, [synthetic_frame(i % 256) for i in range(n)])
+    capture = counting_capture(monkeypatch)
+    with VideoSource(path, cache_mb=0) as src:
+        assert capture.decoded <= 2, f"opening decoded {capture.decoded} frames"
+        info = src.count_info()
+        assert (len(src), info.frames, info.source, info.final, info.header) == (
+            n, n, "index", True, n)
+        assert src.wait_count(timeout=0) is True
+        assert index_of(src.frame(n - 1)) == (n - 1) % 256
+        assert index_of(src.frame(137)) == 137
+    assert not any(t.name.startswith("humocap count") for t in threading.enumerate())
+
+
+def test_a_file_without_an_exact_index_is_counted_in_the_background(monkeypatch, tmp_path):
+    """cam02.mp4 cut at 60 %: its index (at the front) still promises 100 frames, so the
+    count is an estimate until a decoding pass in the background has counted them; a frame
+    it has not reached yet waits for it."""
+    path = truncated_copy(real_video("pose2sim_single_person/cam02.mp4"),
+                          tmp_path / "cut.mp4", 0.6)
+    reference = list(decode_sequentially(path))
+    monkeypatch.setattr(video_count, "INLINE_SCAN_FRAMES", 0)  # as for a long file
+    gate = threading.Event()
+    capture = counting_capture(monkeypatch, gate=gate)
+    with VideoSource(path, cache_mb=0) as src:
+        info = src.count_info()
+        assert (info.source, info.final, info.header, info.scanned) == ("estimate", False, 100, 0)
+        assert 0 < len(src) <= 100
+        assert src.wait_count(timeout=0.05) is False
+        got: list[np.ndarray] = []
+        reader = threading.Thread(target=lambda: got.append(src.frame(3)))
+        reader.start()
+        reader.join(timeout=0.3)
+        assert reader.is_alive() and not got, "frame(3) waits for the count to get there"
+        gate.set()
+        reader.join(timeout=20)
+        assert np.array_equal(got[0], reference[3])
+        assert src.wait_count(timeout=60)
+        info = src.count_info()
+        assert (len(src), info.frames, info.source, info.final, info.scanned, info.error) == (
+            len(reference), len(reference), "decoded", True, len(reference), None)
+        assert capture.decoded > len(reference), "the pass decoded every frame"
+        last = len(src) - 1
+        assert np.array_equal(src.frame(last), reference[last])
+
+
+def test_when_the_count_finds_fewer_frames_than_the_estimate_len_shrinks(monkeypatch,
+                                                                        tmp_path):
+    """A file whose container promises 40 frames of which 25 decode (the decoder's times
+    disagree with the index, so it is counted): len() is 40 until the pass ends, then 25,
+    and frame 30 is out of range."""
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(N_FRAMES)])
+    monkeypatch.setattr(video_count, "INLINE_SCAN_FRAMES", 0)
+    gate = threading.Event()
+    counting_capture(monkeypatch, gate=gate, limit=25)
+    monkeypatch.setattr(FaultyCapture, "get", lambda self, prop: 0.0 if prop == cv2.CAP_PROP_POS_MSEC
+                        else self._cap.get(prop))   # no timestamps: the index is not trusted
+    with VideoSource(path, cache_mb=0) as src:
+        assert (len(src), src.count_info().final) == (N_FRAMES, False)
+        gate.set()
+        with pytest.raises(IndexError, match=r"clip\.mp4: frame 30 is out of range; valid frames are 0\.\.24"):
+            src.frame(30)
+        assert src.wait_count(timeout=20) and len(src) == 25
+        assert src.count_info().source == "decoded"
+        assert [index_of(f) for f in src] == list(range(25)), "iteration follows the count"
+        with pytest.raises(IndexError, match="frame 30"):
+            src.frame(30)
+
+
+def test_closing_stops_the_background_count_and_frees_a_waiting_reader(monkeypatch, tmp_path):
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(N_FRAMES)])
+    monkeypatch.setattr(video_count, "INLINE_SCAN_FRAMES", 0)
+    gate = threading.Event()
+    counting_capture(monkeypatch, gate=gate)
+    monkeypatch.setattr(FaultyCapture, "get", lambda self, prop: 0.0 if prop == cv2.CAP_PROP_POS_MSEC
+                        else self._cap.get(prop))
+    src = VideoSource(path, cache_mb=0)
+    errors: list[BaseException] = []
+
+    def read() -> None:
+        try:
+            src.frame(5)
+        except BaseException as exc:  # noqa: BLE001 - the test looks at it
+            errors.append(exc)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    time.sleep(0.1)
+    closer = threading.Thread(target=src.close)
+    closer.start()
+    gate.set()        # the pass's current frame may finish; then it stops
+    closer.join(timeout=20)
+    reader.join(timeout=20)
+    assert not closer.is_alive() and not reader.is_alive(), "no hang"
+    assert len(errors) == 1 and isinstance(errors[0], HumocapError) and "closed" in str(errors[0])
+    assert not any(t.name.startswith("humocap count") for t in threading.enumerate())
+
+
+# --- proxy memory cap -----------------------------------------------------------------
+
+def proxy_files(folder: Path) -> list[str]:
+    """Open files of this process in `folder` (the proxy's unlinked temporary file)."""
+    fds = Path("/proc/self/fd")
+    links = []
+    for fd in fds.iterdir():
+        with contextlib.suppress(OSError):
+            links.append(os.readlink(fd))
+    return [link for link in links if link.startswith(str(folder))]
+
+
+@pytest.mark.parametrize("frames_in_memory", [5, 0])
+def test_proxy_memory_is_capped_and_the_rest_is_read_from_its_temporary_file(
+        tmp_path, frames_in_memory):
+    """The proxy used to keep every frame's JPEG in memory (238 MB for a minute of 720p).
+    Now at most proxy_mb stays in memory; all frames are in an unlinked temporary file in
+    proxy_dir, which is gone when the source is closed."""
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(N_FRAMES)])
+    reference = list(decode_sequentially(path))
+    folder = tmp_path / "proxy"
+    folder.mkdir()
+    with VideoSource(path, cache_mb=0) as probe:      # the size of one frame's JPEG
+        probe.start_proxy()
+        assert probe.wait_proxy(timeout=60)
+        per_frame = probe.proxy_info().disk_nbytes / N_FRAMES
+    cap = int(frames_in_memory * per_frame)
+    seen: list[tuple[int, int]] = []
+    src = VideoSource(path, cache_mb=0, proxy_mb=cap / 2**20, proxy_dir=folder)
+    src.start_proxy(on_progress=lambda *_: seen.append(src.proxy_info()[2::6]))
+    assert src.wait_proxy(timeout=60)
+    info = src.proxy_info()
+    assert info.max_nbytes == cap
+    assert info.disk_nbytes > 2 * cap, "most of it on disk"
+    decoded = counting_decodes(src)
+    for i in [*range(N_FRAMES), *range(N_FRAMES - 1, -1, -1)]:
+        rgb = src.preview(i)
+        assert index_of(rgb) == i and psnr(rgb, reference[i]) > 35, f"frame {i}"
+        assert src.proxy_info().nbytes <= cap
+    assert decoded == [], "every preview came from the proxy"
+    assert all(nbytes <= max_nbytes for nbytes, max_nbytes in seen)
+    assert list(folder.iterdir()) == [], "the file has no name: nothing to clean up"
+    if sys.platform.startswith("linux"):
+        assert len(proxy_files(folder)) == 1
+    src.close()
+    if sys.platform.startswith("linux"):
+        assert proxy_files(folder) == [], "closing deletes the file"
+    assert src.proxy_info()[2] == 0
 
 
 # --- fingerprint ----------------------------------------------------------------------
@@ -1034,4 +1252,17 @@ def test_exiting_during_a_proxy_build_is_clean(shared_data):
     clip = shared_data / "video" / "openpose_examples_media_video.avi"
     for _ in range(3):
         done = subprocess.run([sys.executable, "-c", code, str(clip)], capture_output=True, timeout=120)
+        assert done.returncode == 0, done.stderr.decode()[-500:]
+
+
+def test_exiting_during_a_background_count_is_clean(tmp_path):
+    """The counting pass is a decoder thread too: it is stopped before the interpreter
+    exits."""
+    code = ("import sys, time; import humocap.video.count as c; c.INLINE_SCAN_FRAMES = 0\n"
+            "from humocap.video import VideoSource\n"
+            "v = VideoSource(sys.argv[1]); assert not v.count_info().final; time.sleep(0.05)")
+    clip = truncated_copy(real_video("pose2sim_single_person/cam02.mp4"), tmp_path / "cut.mp4", 0.6)
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", code, str(clip)], capture_output=True,
+                              timeout=120)
         assert done.returncode == 0, done.stderr.decode()[-500:]
