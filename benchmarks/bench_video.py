@@ -269,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             problems += found
             info = proxied.proxy_info()
             per_clip[label] = {"path": path, "n": len(cold), "size": cold.size,
-                               "keys": cold._reader._keys, "build_s": build_s,
+                               "keys": cold._reader.table.keys, "build_s": build_s,
                                "info": info, "psnr": (psnr_min, psnr_mean)}
             for i in range(8):
                 cached.frame(i)
@@ -363,16 +363,21 @@ def report(samples, per_clip, memory, rounds, load_before, load_after):
             ratio = f"{np.median(seek) / np.median(t):.2f}× ({lo:.2f}–{hi:.2f}×)"
         lines.append(f"| {name} | {np.median(t):.2f} | {np.percentile(t, 90):.2f} | {ratio} |")
 
-    lines += ["", "Proxy (quality 90, longer side at most 1280 px: the defaults), built once "
-              "per clip on a source not otherwise in use:", "",
-              "| clip | stored at | build s | frames/s | MiB | KB/frame | MiB per 1400 frames "
-              "| preview PSNR min / mean |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    lines += ["", "Proxy (quality 90, longer side at most 1280 px, `proxy_mb` default: the "
+              "defaults), built once per clip on a source not otherwise in use; every JPEG is in "
+              "the proxy's temporary file, the most recent up to the cap also in memory:", "",
+              "| clip | stored at | build s | frames/s | MiB (on disk) | MiB in memory (cap) "
+              "| KB/frame | MiB per 1400 frames | preview PSNR min / mean |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for label, c in per_clip.items():
         info = c["info"]
+        stored = getattr(info, "disk_nbytes", 0) or info.nbytes   # before the cap: all in memory
+        cap = getattr(info, "max_nbytes", 0)
         lines.append(f"| {label} | {info.size[0]}x{info.size[1]} | {c['build_s']:.2f} | "
-                     f"{info.total / c['build_s']:.0f} | {info.nbytes / 2**20:.1f} | "
-                     f"{info.nbytes / info.total / 1e3:.0f} | "
-                     f"{info.nbytes / info.total * SESSION_FRAMES / 2**20:.0f} | "
+                     f"{info.total / c['build_s']:.0f} | {stored / 2**20:.1f} | "
+                     f"{info.nbytes / 2**20:.1f} ({cap / 2**20:.0f}) | "
+                     f"{stored / info.total / 1e3:.0f} | "
+                     f"{stored / info.total * SESSION_FRAMES / 2**20:.0f} | "
                      f"{c['psnr'][0]:.1f} / {c['psnr'][1]:.1f} dB |")
 
     lines += ["", "Resident memory of a fresh process (defaults: `cache_mb=128`, proxy "

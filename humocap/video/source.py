@@ -204,6 +204,7 @@ class VideoSource:
                                   "pass fps=")
         self.fps = float(fps)
         self.size = self._reader.size
+        weakref.finalize(self, self._reader.interrupt)  # a forgotten source stops its count
         self._cache = FrameCache(int(cache_mb * 2**20))
         self._lock = threading.Lock()  # the decoder: one frame at a time
         self._cache_lock = threading.Lock()  # the cache: held briefly, never while decoding
