@@ -61,7 +61,7 @@ class CountInfo(NamedTuple):
     frames: int
     #: ``"index"``: from the container's index, exact (see :mod:`humocap.video.count`);
     #: ``"decoded"``: by decoding every frame; ``"estimate"``: the container's header
-    #: while the decoding pass runs.
+    #: while the decoding pass runs; ``"files"``: the images of a folder.
     source: str
     #: True once ``frames`` will not change (``source`` is ``"index"`` or ``"decoded"``).
     final: bool

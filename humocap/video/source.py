@@ -162,7 +162,7 @@ class VideoSource:
     ...                   on_progress=lambda done, total: print(f"{done}/{total}"))
     >>> src.wait_proxy()                                 # doctest: +SKIP
     True
-    >>> rgb = src.preview(100)                  # doctest: +SKIP (~3 ms, ~ src.frame(100))
+    >>> rgb = src.preview(100)    # ~3 ms, close to src.frame(100)  # doctest: +SKIP
     """
 
     def __init__(self, path: str | os.PathLike, cache_mb: float = 128, *,
