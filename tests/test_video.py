@@ -29,6 +29,7 @@ import pytest
 from humocap.errors import FileFormatError, HumocapError
 from humocap.video import VideoSource, write_video
 from humocap.video import count as video_count
+from humocap.video import proxy as video_proxy
 from humocap.video.proxy import default_proxy_mb
 
 REAL_CAPTURE = cv2.VideoCapture  # before any test replaces it
@@ -1010,6 +1011,24 @@ def test_proxy_memory_is_capped_and_the_rest_is_read_from_its_temporary_file(
     if sys.platform.startswith("linux"):
         assert proxy_files(folder) == [], "closing deletes the file"
     assert src.proxy_info()[2] == 0
+
+
+def test_a_proxy_that_would_fill_the_disk_is_not_built(monkeypatch, tmp_path):
+    """The proxy's file grows with the video (3.6 GB for 20 minutes of 720p): a build that
+    would not fit refuses to start, says how much it needs and where, and previews stay
+    exact."""
+    path = write_clip(tmp_path / "clip", "mp4", [synthetic_frame(i) for i in range(N_FRAMES)])
+    monkeypatch.setattr(video_proxy.shutil, "disk_usage",
+                        lambda folder: shutil._ntuple_diskusage(10**9, 10**9 - 1000, 1000))
+    with VideoSource(path, cache_mb=0, proxy_dir=tmp_path) as src:
+        src.start_proxy()
+        assert src.wait_proxy(timeout=20) is False
+        error = src.proxy_info().error
+        assert isinstance(error, HumocapError)
+        assert re.search(rf"clip\.mp4: the proxy of 40 frames needs about 0\.0 GB in "
+                         rf"{re.escape(str(tmp_path))}, which has 0\.0 GB free; pass proxy_dir=",
+                         str(error)), str(error)
+        assert [index_of(src.preview(i)) for i in range(3)] == [0, 1, 2]
 
 
 # --- fingerprint ----------------------------------------------------------------------

@@ -36,10 +36,9 @@ The package, one job per module (imports go down this list, never up):
 - :mod:`~humocap.video.source`: :class:`VideoSource`, the public reader over all of that;
 - :mod:`~humocap.video.write`: :func:`write_video` and :func:`check_output` (PyAV).
 
-OpenCV is needed (``pip install 'humocap[video]'``); in humocap it is imported only in
-this package and the overlay and flow modules.  PyAV (FFmpeg's encoders with their
+OpenCV is needed (``pip install 'humocap[video]'``).  PyAV (FFmpeg's encoders with their
 threads, and the container index that lets a long file open at once) is in the same
-extra; without it a file is counted by decoding it.
+extra; without it a video file is counted by decoding it.
 """
 
 from __future__ import annotations

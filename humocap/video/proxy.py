@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 import threading
 import time
@@ -35,6 +36,8 @@ __all__ = ["DEFAULT_PROXY_MB", "JpegStore", "ProgressCallback", "Proxy", "ProxyI
 ProgressCallback = Callable[[int, int], object]
 
 _PROGRESS_INTERVAL = 0.05  # s: on_progress is called at most 20 times a second
+# JPEG bytes per pixel, generously (measured: 0.13 on real 720p footage at quality 90)
+_JPEG_BYTES_PER_PIXEL = {90: 0.2, 100: 0.6}
 #: The most memory the proxy's JPEGs take by default (MiB); less on a small machine.
 DEFAULT_PROXY_MB = 64
 
@@ -86,6 +89,7 @@ class JpegStore:
     """
 
     def __init__(self, max_nbytes: int, folder: Path | None, shown: Path):
+        self.folder = Path(folder or tempfile.gettempdir())
         self.max_nbytes = max_nbytes
         self.nbytes = 0
         self.count = 0
@@ -225,6 +229,7 @@ class Proxy:
                 if table.stopped:
                     raise HumocapError(f"{self.path}: the frame count was stopped")
             total, stamps = table.n_frames, table.stamps if table.stamped else None
+            self._check_disk(total)
             cap = cv2.VideoCapture(str(self.path), backend)
             try:
                 if not cap.isOpened():
@@ -266,6 +271,18 @@ class Proxy:
             self.finished.set()
             if not self._stopping.is_set():
                 self._report(final=True)
+
+    def _check_disk(self, total: int) -> None:
+        """Refuse to start a build that would fill the disk (an estimate, generous)."""
+        per_pixel = _JPEG_BYTES_PER_PIXEL[90 if self.quality <= 90 else 100]
+        need = total * self.size[0] * self.size[1] * per_pixel
+        folder = self.store.folder
+        free = shutil.disk_usage(folder).free
+        if need > free:
+            raise HumocapError(f"{self.path}: the proxy of {total} frames needs about "
+                               f"{need / 1e9:.1f} GB in {folder}, which has {free / 1e9:.1f} GB "
+                               "free; pass proxy_dir= a folder on a bigger disk (previews "
+                               "decode exact frames meanwhile)")
 
     def _report(self, final: bool = False) -> None:
         now = time.monotonic()
