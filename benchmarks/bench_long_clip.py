@@ -146,11 +146,12 @@ def load(which: str):
     if which == "after":
         import humocap.video
         return humocap.video
-    file = Path(tempfile.mkdtemp(prefix="humocap-before-")) / "humocap_video_before.py"
-    file.write_text(before_source())
-    spec = importlib.util.spec_from_file_location("humocap_video_before", file)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    with tempfile.TemporaryDirectory(prefix="humocap-before-") as folder:
+        file = Path(folder) / "humocap_video_before.py"
+        file.write_text(before_source())
+        spec = importlib.util.spec_from_file_location("humocap_video_before", file)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
     return module
 
 
