@@ -105,7 +105,9 @@ import pyvista as pv
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
 
 from humocap import forward_kinematics
-from humocap.render import HumanoidScene, RenderWorker, composite, encode_jpeg
+from humocap._worker import RenderWorker
+from humocap.overlay import composite, encode_jpeg
+from humocap.render import HumanoidScene
 from humocap.video import VideoSource, write_video
 from humocap.widgets import PoseEditor
 

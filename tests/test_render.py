@@ -1,5 +1,8 @@
 """Rendering: the 3D scene agrees with the camera model, poses move actors, threads are safe.
 
+(The 2D image operations, ``humocap.overlay``, are tested in ``test_overlay.py``; the
+render thread, ``humocap._worker.RenderWorker``, here, with the scene it exists for.)
+
 These tests need an off-screen OpenGL (EGL with Mesa on Linux: ``libegl1`` and
 ``libgl1-mesa-dri``).  Without one they fail, naming what is missing; they never skip.
 
@@ -16,27 +19,18 @@ import os
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from humocap import Skeleton, forward_kinematics
+from humocap._worker import RenderWorker
 from humocap.camera import Camera
 from humocap.errors import HumocapError
-from humocap.render import (
-    HumanoidScene,
-    RenderWorker,
-    composite,
-    draw_skeleton,
-    encode_jpeg,
-    resize,
-    side_colors,
-)
+from humocap.overlay import composite, side_colors
+from humocap.render import ClientScene, HumanoidScene
 from humocap.rotations import quat_from_euler
 
 REFERENCE = Path(__file__).parent / "data" / "render_composite.png"
@@ -282,60 +276,53 @@ def test_anti_aliasing(sk, mode):
         assert len(np.unique(rgba[alpha == 255, 1])) > 5
 
 
-# ----------------------------------------------------------------------------- compositing
-def test_composite_blends_inside_the_alpha_box_and_leaves_the_frame_alone(rng):
-    frame = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
-    keep = frame.copy()
-    rgba = np.zeros((60, 80, 4), np.uint8)
-    rgba[10:20, 30:50, :3] = [200, 100, 0]
-    rgba[10:20, 30:40, 3] = 255
-    rgba[10:20, 40:50, 3] = 128
-    out = composite(frame, rgba)
-    np.testing.assert_array_equal(frame, keep)
-    assert out is not frame and out.dtype == np.uint8
-    np.testing.assert_array_equal(out[10:20, 30:40], np.broadcast_to([200, 100, 0], (10, 10, 3)))
-    expected = frame[10:20, 40:50] + (np.array([200, 100, 0]) - frame[10:20, 40:50]) * (128 / 255)
-    np.testing.assert_allclose(out[10:20, 40:50], expected, atol=0.5 + 1e-6)
-    outside = np.ones((60, 80), bool)
-    outside[10:20, 30:50] = False
-    np.testing.assert_array_equal(out[outside], frame[outside])
-    half = composite(frame, rgba, opacity=0.5)
-    np.testing.assert_allclose(half[10:20, 30:40], frame[10:20, 30:40] + (np.array([200, 100, 0])
-                               - frame[10:20, 30:40]) * 0.5, atol=0.5 + 1e-6)
-    np.testing.assert_array_equal(composite(frame, np.zeros_like(rgba)), frame)
-    for h, w in ((1, 1), (4, 1), (1, 3)):          # boxes of 1 to 4 pixels (not OpenCV scalars)
-        dot = np.zeros_like(rgba)
-        dot[5:5 + h, 7:7 + w] = [200, 100, 0, 51]
-        np.testing.assert_allclose(composite(frame, dot)[5:5 + h, 7:7 + w],
-                                   frame[5:5 + h, 7:7 + w] * 0.8 + np.array([200, 100, 0]) * 0.2,
-                                   atol=0.5 + 1e-6)
-    with pytest.raises(HumocapError, match="rgba"):
-        composite(frame, rgba[:, :40])
-    with pytest.raises(HumocapError, match="frame_rgb"):
-        composite(frame.astype(float), rgba)
+# ----------------------------------------------------------------------------- client scene
+def test_client_scene_poses_the_same_body_without_an_opengl_context(sk):
+    positions, tf = pose(sk, 8)
+    scene = ClientScene(sk, pose(sk, None)[1], size=(320, 240), color=(0.2, 0.4, 0.6),
+                        view=([0.0, 1.0, 4.0], [0.0, 1.0, 0.0], [0.0, 1.0, 0.0], 35.0))
+    try:
+        assert not scene.plotter.render_window.GetInitialized()
+        assert scene.segment_joints == tuple(int(j) for j in np.flatnonzero(sk.segment_radii > 0))
+        assert (len(scene.marker_actors), len(scene.ground_actors)) == (len(sk), 2)
+        assert scene.plotter.camera.view_angle == pytest.approx(35.0)
+        meshes = [a.GetMapper().GetInput() for a in scene.segment_actors]
+        before = [m.GetMTime() for m in meshes]
+        scene.set_pose(tf)
+        np.testing.assert_array_equal(scene.transforms, tf)
+        for j, actor in enumerate(scene.marker_actors):            # spheres centred on the joints
+            np.testing.assert_allclose(np.reshape(actor.bounds, (3, 2)).mean(axis=1), positions[j], atol=1e-9)
+        assert [m.GetMTime() for m in meshes] == before             # no mesh rebuilt
+        left = scene.segment_actors[scene.segment_joints.index(sk.index("l_knee"))].prop.color.float_rgb
+        np.testing.assert_allclose(left, side_colors(sk, (0.2, 0.4, 0.6))[sk.index("l_knee")], atol=0.5 / 255)
+        with pytest.raises(HumocapError, match=r"transforms: expected finite joint transforms of shape \(16, 4, 4\)"):
+            scene.set_pose(tf[:3])
+        assert not scene.plotter.render_window.GetInitialized()
+    finally:
+        scene.close()
+    bare = ClientScene(sk, tf, size=(64, 48), joint_markers=False, ground=False)
+    assert (bare.marker_actors, bare.ground_actors) == ([], [])
+    bare.close()
+    with pytest.raises(HumocapError, match=r"color: expected RGB floats in \[0, 1\]"):
+        ClientScene(sk, tf, size=(64, 48), color=(255, 0, 0))
 
 
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), opacity=st.floats(0, 1), strided=st.booleans())
-def test_composite_is_the_straight_alpha_formula_rounded(seed, opacity, strided):
-    rng = np.random.default_rng(seed)
-    h, w = rng.integers(1, 40, 2)
-    frame = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-    rgba = rng.integers(0, 256, (h, w, 4), dtype=np.uint8)
-    rgba[..., 3] *= rng.random((h, w)) < 0.7                      # some pixels off the body
-    if strided:                                                  # views, not contiguous arrays
-        frame = np.ascontiguousarray(np.repeat(frame, 2, axis=1))[:, ::2]
-        rgba = np.ascontiguousarray(np.repeat(rgba, 2, axis=1))[:, ::2]
-    a = rgba[..., 3:].astype(np.float64) / 255 * opacity
-    expected = frame + (rgba[..., :3].astype(np.float64) - frame) * a
-    out = composite(frame, rgba, opacity)
-    assert out.shape == frame.shape and out.dtype == np.uint8
-    np.testing.assert_allclose(out, expected, atol=0.5 + 0.01)   # rounded (blendLinear: float32)
-    np.testing.assert_array_equal(out[rgba[..., 3] == 0], frame[rgba[..., 3] == 0])
-    # the same blend on a BGR frame, for OpenCV's encoders: the same pixels, channels reversed
-    np.testing.assert_array_equal(composite(frame[..., ::-1], rgba, opacity, bgr=True), out[..., ::-1])
+def test_the_old_names_in_humocap_render_still_work():
+    """Moved to humocap.overlay, humocap._worker and humocap.view3d; one release here too."""
+    import humocap._worker
+    import humocap.overlay
+    import humocap.render
+    import humocap.view3d
+    for name in ("composite", "draw_skeleton", "encode_jpeg", "resize", "side_colors", "SKELETON_COLOR"):
+        assert getattr(humocap.render, name) is getattr(humocap.overlay, name), name
+    assert humocap.render.RenderWorker is humocap._worker.RenderWorker
+    for name in ("interactive_view", "View3D", "VIEW3D_HOST", "VIEW3D_BACKENDS"):
+        assert getattr(humocap.render, name) is getattr(humocap.view3d, name), name
+    with pytest.raises(AttributeError, match="no attribute 'View4D'"):
+        humocap.render.View4D  # noqa: B018
 
 
+# ----------------------------------------------------------------------------- reference image
 def reference_frame(sk: Skeleton) -> np.ndarray:
     """A fixed pose, textured and with joint spheres, over a procedural background."""
     camera = Camera.default(320, 240).with_focal(300.0)
@@ -371,76 +358,6 @@ def test_composite_matches_the_reference_image(sk):
     assert diff.mean() < 2 and np.percentile(diff, 99) < 30, (
         f"composite differs from {REFERENCE.name}: mean {diff.mean():.2f}, "
         f"99th percentile {np.percentile(diff, 99):.1f} levels")
-
-
-# ----------------------------------------------------------------------------- 2D overlay
-def test_draw_skeleton_draws_lines_where_the_joints_project(sk):
-    camera = Camera.default(640, 480)
-    positions, _ = pose(sk, 6)
-    uv = camera.project(positions)
-    frame = np.zeros((480, 640, 3), np.uint8)
-    out = draw_skeleton(frame, uv, sk.parents, color=(255, 0, 0), thickness=3, joint_radius=0)
-    assert not frame.any()
-    red = out[..., 0]
-    for j, p in enumerate(sk.parents):
-        if p >= 0 and np.linalg.norm(uv[j] - uv[p]) > 4:
-            for t in (0.25, 0.5, 0.75):
-                x, y = np.round(uv[p] + t * (uv[j] - uv[p])).astype(int)
-                assert red[y, x] > 128, f"no line between {sk.joint_names[p]} and {sk.joint_names[j]}"
-    # nothing more than a few pixels from any bone
-    bones = np.zeros((480, 640), np.uint8)
-    for j, p in enumerate(sk.parents):
-        if p >= 0:
-            cv2.line(bones, tuple(np.round(uv[p]).astype(int)), tuple(np.round(uv[j]).astype(int)), 1, 9)
-    assert not red[bones == 0].any()
-    assert not out[..., 1:].any()
-    # a joint without a projection takes its bones with it
-    hidden = uv.copy()
-    hidden[sk.index("l_wrist")] = np.nan
-    forearm = np.round((uv[sk.index("l_elbow")] + uv[sk.index("l_wrist")]) / 2).astype(int)
-    out = draw_skeleton(frame, hidden, sk.parents, color=(255, 0, 0), thickness=3, joint_radius=0)
-    assert out[forearm[1], forearm[0], 0] == 0 or np.linalg.norm(
-        uv[sk.index("l_elbow")] - uv[sk.index("l_wrist")]) < 4
-    # per-joint colours and dots
-    dots = draw_skeleton(frame, uv, sk.parents, color=side_colors(sk, (200, 200, 200)), joint_radius=4)
-    x, y = np.round(uv[sk.index("l_knee")]).astype(int)
-    assert dots[y, x, 2] > dots[y, x, 0]                       # the left is bluer
-    with pytest.raises(HumocapError, match="points_2d"):
-        draw_skeleton(frame, uv[:, :1], sk.parents)
-
-
-def test_draw_skeleton_is_fast_enough_for_replay(sk):
-    camera = Camera.default(640, 480)
-    uv = camera.project(pose(sk, 7)[0])
-    frame = np.zeros((480, 640, 3), np.uint8)
-    times = []
-    for _ in range(50):
-        t = time.perf_counter()
-        draw_skeleton(frame, uv, sk.parents)
-        times.append(time.perf_counter() - t)
-    assert np.median(times) < 2e-3                              # >= 500 frames a second
-
-
-def test_resize_and_jpeg_for_the_image_widget(rng):
-    frame = np.zeros((120, 160, 3), np.uint8)
-    frame[:, 80:] = [250, 20, 10]
-    small = resize(frame, (80, 60))
-    assert small.shape == (60, 80, 3)
-    np.testing.assert_array_equal(small[:, 45:], np.broadcast_to([250, 20, 10], (60, 35, 3)))
-    assert resize(frame, (320, 240)).shape == (240, 320, 3)
-    same = resize(frame, (160, 120))
-    assert same is not frame and np.array_equal(same, frame)
-    data = encode_jpeg(frame, quality=95)
-    assert data[:2] == b"\xff\xd8"                              # a JPEG
-    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-    assert np.abs(decoded[:, 100:].astype(int) - [250, 20, 10]).max() < 12   # RGB order kept
-    assert encode_jpeg(frame[..., ::-1], quality=95, bgr=True) == data      # BGR in: no conversion
-    assert len(encode_jpeg(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), quality=20)) < len(
-        encode_jpeg(rng.integers(0, 256, (120, 160, 3), dtype=np.uint8), quality=95))
-    with pytest.raises(HumocapError, match="quality"):
-        encode_jpeg(frame, quality=0)
-    with pytest.raises(HumocapError, match="size"):
-        resize(frame, (0, 10))
 
 
 # ----------------------------------------------------------------------------- threads

@@ -1,4 +1,4 @@
-"""The free 3D view (``humocap.render.interactive_view``), in-process: no browser.
+"""The free 3D view (``humocap.view3d.interactive_view``), in-process: no browser.
 
 What the browser would get is checked here: the actors sit where forward kinematics puts
 the joints, the vtk.js scene carries the same matrices and the posing camera (view angle
@@ -25,8 +25,9 @@ import pytest
 from humocap import Skeleton, forward_kinematics
 from humocap.camera import Camera
 from humocap.errors import HumocapError
-from humocap.render import _capsule, interactive_view, side_colors
+from humocap.overlay import side_colors
 from humocap.rotations import quat_from_euler
+from humocap.view3d import View3D, interactive_view
 
 try:
     import ipywidgets
@@ -124,6 +125,19 @@ def test_returns_a_displayable_widget_on_127_0_0_1(view):
     assert_no_opengl(view)
 
 
+def test_view3d_is_a_plain_class_that_builds_the_view_itself(sk):
+    assert View3D.__module__ == "humocap.view3d" and View3D.__qualname__ == "View3D"
+    _, tf = pose(sk, 5)
+    v = View3D(sk, tf, size=(320, 200), ground=False)
+    try:
+        assert isinstance(v, ipywidgets.DOMWidget) and isinstance(v, View3D)   # (anywidget subclasses it per view)
+        assert v.size == (320, 200) and v.ground_actors == [] and v.plotter is v.scene.plotter
+        np.testing.assert_array_equal(v.transforms, tf)
+        assert_no_opengl(v)
+    finally:
+        v.close()
+
+
 @pytest.mark.parametrize("seed", [None, 1, 2])
 def test_actors_sit_where_forward_kinematics_puts_the_joints(sk, seed):
     positions, tf = pose(sk, seed, root_shift=(0.4, 0.0, -0.7))
@@ -148,10 +162,14 @@ def test_actors_sit_where_forward_kinematics_puts_the_joints(sk, seed):
             axis = (end - start) / np.linalg.norm(end - start)
             along = pts @ axis
             np.testing.assert_allclose([along.min(), along.max()], [start @ axis, end @ axis], atol=1e-9)
-            # the same mesh as the posing scene's (render.py's capsule), just moved
-            local = np.asarray(_capsule(sk.segment_starts[j], sk.segment_ends[j],
-                                        float(sk.segment_radii[j])).points)
-            np.testing.assert_allclose(pts, local @ tf[j, :3, :3].T + tf[j, :3, 3], atol=1e-9)
+            # a capsule: every point at the segment's radius from its core (the axis, shortened
+            # by the radius at both ends, so that the rounded ends reach start and end)
+            r = float(sk.segment_radii[j])
+            shrink = min(r, np.linalg.norm(end - start) / 2)
+            core0, core1 = start + shrink * axis, end - shrink * axis
+            t = np.clip((pts - core0) @ axis / max(np.linalg.norm(core1 - core0), 1e-12), 0, 1)
+            nearest = core0 + t[:, None] * (core1 - core0)
+            np.testing.assert_allclose(np.linalg.norm(pts - nearest, axis=1), r, rtol=1e-9)
         # the colours are the posing scene's: side-tinted segments, darker joint spheres
         colors = side_colors(sk, (0.85, 0.55, 0.35))
         for j, actor in zip(v.segment_joints, v.segment_actors):
@@ -296,7 +314,7 @@ import faulthandler, gc, threading
 import numpy as np
 faulthandler.enable()
 from humocap import Skeleton, forward_kinematics
-from humocap.render import interactive_view
+from humocap.view3d import interactive_view
 sk = Skeleton.humanoid()
 _, tf = forward_kinematics(sk, sk.offsets[0], np.tile([1.0, 0, 0, 0], (len(sk), 1)))
 live = interactive_view(sk, tf)
@@ -365,7 +383,8 @@ socket.socket.connect, socket.getaddrinfo = connect, getaddrinfo
 import numpy as np
 from humocap import Skeleton, forward_kinematics
 from humocap.camera import Camera
-from humocap.render import HumanoidScene, interactive_view
+from humocap.render import HumanoidScene
+from humocap.view3d import interactive_view
 
 sk = Skeleton.humanoid()
 _, tf = forward_kinematics(sk, sk.offsets[0], np.tile([1.0, 0, 0, 0], (len(sk), 1)))

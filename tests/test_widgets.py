@@ -256,13 +256,15 @@ def test_view_state_is_saved_without_a_key_change(editor):
 
 
 def test_export_refuses_to_overwrite_the_video(editor):
+    editor.buttons["set_key"].click()                                  # something to export
     before = editor.video.path.read_bytes()
-    with pytest.raises(HumocapError, match="the video being posed"):
+    with pytest.raises(HumocapError, match="that is the input video"):
         editor.export_video(editor.video.path, progress=False)
     assert editor.video.path.read_bytes() == before
 
 
 def test_export_refuses_a_codec_before_any_work(editor, tmp_path):
+    editor.buttons["set_key"].click()
     with pytest.raises(HumocapError, match=r"overlay\.avi: codec: expected one of .* got 'h264'"):
         editor.export_video(tmp_path / "overlay.avi", codec="h264")     # progress bar: not shown
     assert list(tmp_path.glob("*overlay*")) == []

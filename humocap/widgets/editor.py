@@ -9,7 +9,7 @@ undo/redo, jump between keys.  Everything is saved to the key-frame file on ever
 The hot path (DESIGN §5): slider change → one joint's quaternion → forward kinematics →
 move the segment actors → off-screen render → composite on the cached video frame →
 JPEG → ``ipywidgets.Image``.  All VTK work runs on one render thread
-(:class:`humocap.render.RenderWorker`): JupyterLab 4.6 with ipykernel 7 delivers widget
+(:class:`humocap._worker.RenderWorker`): JupyterLab 4.6 with ipykernel 7 delivers widget
 callbacks on other threads, and a render from a thread that does not own the GL context
 silently returns the previous image.  Renders are coalesced: while one is in flight,
 newer slider values replace older ones, so the view never lags behind a drag.
@@ -43,13 +43,15 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.widgets needs ipywidgets: pip install 'humocap[notebook]'") from exc
 
-from .camera import Camera
-from .errors import HumocapError
-from .interpolation import METHODS
-from .motion import KeyframeSet
-from .session import PoseSession
-from .skeleton import Skeleton, forward_kinematics
-from .video import VideoSource
+from .._worker import RenderWorker
+from ..camera import Camera
+from ..errors import HumocapError
+from ..interpolation import METHODS
+from ..motion import KeyframeSet
+from ..overlay import draw_pose, encode_jpeg, export_overlay
+from ..session import PoseSession
+from ..skeleton import Skeleton, forward_kinematics
+from ..video import VideoSource, resize
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
 
@@ -157,7 +159,7 @@ class PoseEditor:
         self._restore_suggestions(state.get("suggested"))
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
-        from .render import HumanoidScene, RenderWorker
+        from ..render import HumanoidScene   # PyVista: loaded with the first editor
         cam = self.display_camera
         self._worker = RenderWorker(lambda: HumanoidScene(self.skeleton, cam))
         start = state.get("frame", 0)
@@ -381,7 +383,7 @@ class PoseEditor:
         """
         import inspect
 
-        from .flow import find_video_keys, suggest_video_keys
+        from ..flow import find_video_keys, suggest_video_keys
         if self._finder is not None and self._finder.is_alive():
             raise HumocapError("already looking for key frames in the video")
         try:
@@ -428,7 +430,7 @@ class PoseEditor:
         are of this video; a damaged entry is reported, not fatal (they can be found again)."""
         if saved is None:
             return
-        from .flow import KeyCandidate
+        from ..flow import KeyCandidate
         where = f"{self.keys_path}: editor.suggested"
         if not (isinstance(saved, dict) and isinstance(saved.get("candidates"), list)):
             self.notice += f" {where}: expected {{'fingerprint': ..., 'candidates': [...]}}; ignored."
@@ -657,7 +659,6 @@ class PoseEditor:
 
     def render_frame(self, scene, frame, pose, view, opacity, camera) -> bytes:
         """On the render thread: the composited frame as JPEG bytes."""
-        from .render import encode_jpeg
         # drawn in BGR, the JPEG encoder's order: no conversion per slider move
         image = self.compose(scene, frame, pose, view, opacity, camera, bgr=True)
         return encode_jpeg(image, self._jpeg_quality, bgr=True)
@@ -675,14 +676,8 @@ class PoseEditor:
               bgr: bool = False) -> np.ndarray:
         """The model posed by forward kinematics drawn over `image` (RGB, or BGR if `bgr`):
         the stick figure (any thread) or the composited render (`scene`'s thread)."""
-        from .render import SKELETON_COLOR, draw_skeleton
-        if view == "skeleton":
-            return draw_skeleton(image, camera.project(positions), self.skeleton.parents,
-                                 color=SKELETON_COLOR[::-1] if bgr else SKELETON_COLOR)
-        if scene.camera != camera:
-            scene.set_camera(camera)
-        scene.set_pose(transforms)
-        return scene.render_over(image, opacity, bgr=bgr)
+        return draw_pose(image, view, camera, self.skeleton, positions, transforms, scene=scene,
+                         opacity=opacity, bgr=bgr)
 
     def _view_frame(self, frame: int, size: tuple[int, int], bgr: bool) -> np.ndarray:
         """The video frame at the view's size, RGB or BGR; the last one is kept (slider
@@ -693,7 +688,6 @@ class PoseEditor:
             return memo[1]
         image = self.video.preview(frame, bgr=bgr)
         if (image.shape[1], image.shape[0]) != tuple(size):
-            from .video import resize
             image = resize(image, size)
         self._frame_memo = (key, image)
         return image
@@ -702,7 +696,8 @@ class PoseEditor:
     def export_video(self, path: str | os.PathLike, *, view: str = "mesh", method: str | None = None,
                      opacity: float | None = None, full_size: bool = True, progress: bool = True,
                      codec: str | None = None) -> Path:
-        """Write the interpolated motion over the video as a new video (mp4 or avi).
+        """Write the interpolated motion over the video as a new video (mp4 or avi):
+        :func:`humocap.overlay.export_overlay` of the editor's video, motion and camera.
 
         Parameters
         ----------
@@ -710,44 +705,31 @@ class PoseEditor:
             The shaded model or the fast stick figure.
         method : str, optional
             Interpolation between keys (default: the editor's).
+        opacity : float, optional
+            Of the mesh (default: the editor's "model opacity").
         full_size : bool
             At the video's own size (default) or at the editor's display size.
         progress : bool
-            Show a progress bar in the notebook.
+            Show a progress bar in the notebook (once the export has started).
         codec : {"mpeg4", "h264", "mjpeg"}, optional
             See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser (even
             frame sizes only).
         """
-        from .video import _output_codec, write_video
-        if Path(path).resolve() == Path(self.video.path).resolve():
-            raise HumocapError(f"{path}: that is the video being posed; export to another file")
-        if view not in ("mesh", "skeleton"):
-            raise HumocapError(f"view: expected 'mesh' or 'skeleton', got {view!r}")
         camera = self.camera if full_size else self.display_camera
-        _output_codec(Path(path), codec, camera.size)   # before the work: codec, suffix, size
-        motion = self.session.motion(method)
-        alpha = float(self.opacity.value if opacity is None else opacity)
-        bar = self._progress_bar(len(self.video), f"export {Path(path).name}") if progress else None
-        positions, transforms = forward_kinematics(self.skeleton, motion.root_positions, motion.rotations)
+        bar = None
 
-        # Decoding (a thread ahead), drawing (here or on the render thread) and encoding
-        # (a thread behind) overlap; frames stay in OpenCV's BGR order all the way.
-        def frames():
-            with contextlib.closing(self.video.frames(size=camera.size, bgr=True)) as stream:
-                for f, image in enumerate(stream):
-                    if view == "skeleton":
-                        yield self._draw(None, image, positions[f], None, view, alpha, camera, bgr=True)
-                    else:
-                        yield self._worker.run(lambda scene, f=f, image=image: self._draw(
-                            scene, image, positions[f], transforms[f], view, alpha, camera, bgr=True))
-                    if bar is not None and (f % 10 == 9 or f == len(positions) - 1):
-                        bar.value = f + 1
+        def report(done: int, total: int) -> None:
+            nonlocal bar
+            if bar is None:                   # on the first report: after every check
+                bar = self._progress_bar(total, f"export {Path(path).name}")
+            bar.value = done
 
-        with contextlib.closing(frames()) as overlay:   # on an error too: stop the decoder
-            write_video(path, overlay, self.video.fps, bgr=True, codec=codec)
+        out = export_overlay(self.video, self.session.motion(method), camera, path, view=view,
+                             opacity=self.opacity.value if opacity is None else opacity, codec=codec,
+                             progress=report if progress else None)
         if bar is not None:
             bar.bar_style = "success"
-        return Path(path)
+        return out
 
     @staticmethod
     def _progress_bar(total: int, label: str):
@@ -764,7 +746,7 @@ class PoseEditor:
 
     def view_3d(self):
         """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth."""
-        from .render import interactive_view
+        from ..view3d import interactive_view   # trame, anywidget: loaded on first use
         pose = self.session.pose
         _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
         return interactive_view(self.skeleton, tf, camera=self.camera)
