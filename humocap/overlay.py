@@ -118,7 +118,7 @@ def composite(frame_rgb: npt.ArrayLike, rgba: npt.ArrayLike, opacity: float = 1.
             raise HumocapError(f"rgba: expected a uint8 image of shape {frame.shape[:2] + (4,)} to match "
                                f"the frame, got {over.dtype} {over.shape}")
     else:
-        x, y = (int(v) for v in at)
+        x, y = int(at[0]), int(at[1])
         h, w = frame.shape[:2]
         if (over.dtype != np.uint8 or over.ndim != 3 or over.shape[2] != 4 or x < 0 or y < 0
                 or x + over.shape[1] > w or y + over.shape[0] > h):

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from humocap import Motion, Skeleton
+from humocap import Motion, Skeleton, forward_kinematics
 from humocap.camera import Camera
 from humocap.demo import walk_motion
 from humocap.errors import HumocapError
@@ -36,10 +36,10 @@ from humocap.overlay import (
     resize,
     side_colors,
 )
+from humocap.rotations import quat_from_euler
 from humocap.video import VideoSource, write_video
 
 N_FRAMES, SIZE = 30, (320, 180)
-MODEL_RGB = np.array([0.85, 0.55, 0.35]) * 255       # HumanoidScene's default colour
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -86,8 +86,7 @@ def decoded(path) -> tuple[list[np.ndarray], float, tuple[int, int]]:
 
 
 def pose_of(sk: Skeleton, seed: int) -> np.ndarray:
-    from humocap import forward_kinematics
-    from humocap.rotations import quat_from_euler
+    """Joint positions (J, 3) of a random pose."""
     rng = np.random.default_rng(seed)
     euler = rng.uniform(-0.6, 0.6, (len(sk), 3))
     euler[0] = [0.0, rng.uniform(-np.pi, np.pi), 0.0]
