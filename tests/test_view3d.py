@@ -354,10 +354,11 @@ def test_closed_views_die_safely_on_any_thread():
     segfaulted in about one run in three (and an open view could hang the exit).
     """
     try:
+        # about 15 s on a quiet 2-core machine, 45-75 s on a loaded one; a deadlock never ends
         out = subprocess.run([sys.executable, "-X", "faulthandler", "-c", _GC_STRESS], capture_output=True,
-                             text=True, timeout=60, check=False)
+                             text=True, timeout=180, check=False)
     except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"deadlocked (no end within 60 s): {exc.stdout!r} {exc.stderr!r}")
+        pytest.fail(f"deadlocked (no end within 180 s): {exc.stdout!r} {exc.stderr!r}")
     assert out.returncode == 0 and out.stdout.strip() == "done", (
         f"exit {out.returncode}: {out.stdout[-500:]} {out.stderr[-3000:]}")
 
