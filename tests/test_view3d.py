@@ -354,7 +354,7 @@ def test_closed_views_die_safely_on_any_thread():
     segfaulted in about one run in three (and an open view could hang the exit).
     """
     try:
-        # about 15 s on a quiet 2-core machine, 45-75 s on a loaded one; a deadlock never ends
+        # 45-75 s on a loaded 2-core machine (less when it is quiet); a deadlock never ends
         out = subprocess.run([sys.executable, "-X", "faulthandler", "-c", _GC_STRESS], capture_output=True,
                              text=True, timeout=180, check=False)
     except subprocess.TimeoutExpired as exc:
