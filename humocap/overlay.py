@@ -41,7 +41,7 @@ from .errors import HumocapError
 from .motion import Motion
 from .skeleton import Skeleton
 from .video import VideoSource, resize, write_video
-from .video import _output_codec  # TODO(lead): check_output
+from .video import check_output
 
 try:
     import cv2
@@ -310,7 +310,7 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
     if progress is not None and not callable(progress):
         raise HumocapError(f"progress: expected a callable progress(done, total) or None, got {progress!r}")
     out = Path(path)
-    _output_codec(out, codec, camera.size)   # TODO(lead): check_output -- codec, suffix, size: before the work
+    check_output(out, codec, size=camera.size)   # codec, suffix, size: before the work
     scene_class = None
     if view == "mesh":
         from .render import HumanoidScene   # PyVista: only for the shaded model

@@ -268,3 +268,28 @@ def test_export_refuses_a_codec_before_any_work(editor, tmp_path):
     with pytest.raises(HumocapError, match=r"overlay\.avi: codec: expected one of .* got 'h264'"):
         editor.export_video(tmp_path / "overlay.avi", codec="h264")     # progress bar: not shown
     assert list(tmp_path.glob("*overlay*")) == []
+
+
+def test_a_shorter_video_keeps_every_key_and_says_which_lie_past_its_end(clip, tmp_path):
+    # before: the editor set keys.n_frames = len(video) and its next autosave wrote a file
+    # that KeyframeSet.load refused ("frame 150 is outside the video")
+    from humocap import Pose, Skeleton
+    sk = Skeleton.humanoid()
+    path = tmp_path / "long.humocap.json"
+    keys = KeyframeSet(sk, 20, 200)
+    keys.set(10, Pose.rest(sk))
+    keys.set(150, Pose.rest(sk).with_joint(sk, "l_elbow", [-60, 0, 0], degrees=True))
+    keys.save(path)
+    ed = PoseEditor(clip, path)                                   # the clip has 40 frames
+    try:
+        ed.wait()
+        assert "keys at frames 150 lie past its end" in ed.notice
+        assert any("key at frame 150 is outside the video" in str(w)
+                   for w in ed.keys.check(video_frames=len(ed.video)))
+        ed.go_to(10)
+        ed.session.set_joint("l_knee", np.radians([20.0, 0, 0]))  # an edit: autosaved
+        ed.session.flush()
+    finally:
+        ed.close()
+    back = KeyframeSet.load(path)                                 # the file still opens...
+    assert back.frames == [10, 150] and back.n_frames == 200     # ...with every key

@@ -10,5 +10,6 @@ the modules below it (:mod:`humocap.session`, :mod:`humocap.overlay`, :mod:`humo
 from __future__ import annotations
 
 from .editor import JOINT_GROUPS, PoseEditor
+from .picker import key_picker
 
-__all__ = ["JOINT_GROUPS", "PoseEditor"]
+__all__ = ["JOINT_GROUPS", "PoseEditor", "key_picker"]

@@ -175,9 +175,15 @@ class PoseEditor:
             if old and old != ref["fingerprint"]:
                 self.notice = (f"This key file was made on another video ({(keys.video or {}).get('path')}, "
                                f"fingerprint {old}); this one is {ref['fingerprint']}. Keys may not line up.")
-            if keys.n_frames != len(self.video):
-                self.notice += (f" The file expects {keys.n_frames} frames, the video has {len(self.video)}.")
-                keys.n_frames = len(self.video)
+            n_video = len(self.video)
+            if keys.n_frames < n_video:                  # a longer video: room for more keys
+                keys.n_frames = n_video
+            elif keys.n_frames > n_video:                # a shorter one: no key is dropped
+                past = [f for f in keys.frames if f >= n_video]
+                self.notice += (f" The file expects {keys.n_frames} frames, the video has {n_video}"
+                                + (f": the keys at frames {', '.join(map(str, past))} lie past its end. They "
+                                   "stay in the file; move or remove them (they are in the go-to list)."
+                                   if past else "."))
             keys.video = ref
             return keys
         sk = skeleton or Skeleton.humanoid()
@@ -623,7 +629,7 @@ class PoseEditor:
         if s.autosave_error is not None:
             parts.append(f"<span style='color:#b00'>AUTOSAVE FAILED: {escape(str(s.autosave_error))}</span>")
         lines = [" · ".join(parts)]
-        warnings = self.keys.check()
+        warnings = self.keys.check(video_frames=len(self.video))
         for w in warnings[:8]:
             lines.append(f"⚠ {escape(str(w))}")
         if len(warnings) > 8:
