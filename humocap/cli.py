@@ -4,6 +4,8 @@
     humocap check KEYS.humocap.json                 summarise a key-frame file, list its warnings
     humocap export IN --to OUT [--method slerp]     key frames or motion → .bvh .x3d .wrl .glb .gltf .csv
     humocap import CLIP.bvh --every 18 --to KEYS    motion capture → key frames to pose from
+    humocap render KEYS VIDEO --to OUT.mp4          the posed motion drawn over the video
+    humocap doctor                                  versions, off-screen OpenGL, settings: what to fix
     humocap study [CLIPS...] [--out FILE]           the key-frame study on motion-capture clips
     humocap --version
 """
@@ -14,6 +16,8 @@ import argparse
 import os
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from ._version import __version__
 from .errors import HumocapError
@@ -136,6 +140,42 @@ def cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from .camera import Camera
+    from .motion import KeyframeSet
+    from .overlay import export_overlay
+    from .video import VideoSource
+    keys_path, out = Path(args.keys), Path(args.to)
+    _refuse_overwrite(Path(args.video), out, True, "video")
+    keys = KeyframeSet.load(keys_path)
+    if not len(keys):
+        raise HumocapError(f"{keys_path}: has no keys to draw")
+    with VideoSource(args.video) as video:
+        n = len(video)
+        past = [f for f in keys.frames if f >= n]
+        if past:
+            _step(f"note: the keys at frames {', '.join(map(str, past))} lie past the video's end ({n} frames)")
+        _step(f"interpolating {len(keys)} keys over {n} frames ({args.method})")
+        motion = keys.interpolate(args.method, frames=np.arange(n))
+        camera = Camera.from_dict(keys.camera) if keys.camera else Camera.default(*video.size)
+        if camera.size != video.size:
+            camera = camera.scaled(*video.size)
+        _step(f"drawing the {args.view} over {args.video}")
+        export_overlay(video, motion, camera, out, view=args.view, opacity=args.opacity, codec=args.codec,
+                       progress=_progress if sys.stderr.isatty() else None)
+    _step(f"done: {out} ({out.stat().st_size / 1024:.0f} KiB)")
+    return 0
+
+
+def _progress(done: int, total: int) -> None:
+    print(f"\rhumocap: {done}/{total} frames", end="\n" if done == total else "", file=sys.stderr, flush=True)
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    from .doctor import main as doctor_main
+    return doctor_main([])
+
+
 def _step(message: str) -> None:
     print(f"humocap: {message}", file=sys.stderr, flush=True)
 
@@ -168,17 +208,30 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--up-axis", default="y", choices=("y", "z"), help="of the BVH (default y)")
     imp.add_argument("--force", action="store_true", help="replace an existing key-frame file")
     imp.set_defaults(func=cmd_import)
-    sub.add_parser("study", help="key-frame study on motion-capture clips (humocap study --help)")
+    render = sub.add_parser("render", help="draw the posed motion over the video into a new video file")
+    render.add_argument("keys", help="a .humocap.json key-frame file")
+    render.add_argument("video", help="the video the keys were posed on")
+    render.add_argument("--to", required=True, help="output .mp4 or .avi")
+    render.add_argument("--view", default="skeleton", choices=("skeleton", "mesh"),
+                        help="stick figure (default; needs only OpenCV) or the shaded model (PyVista)")
+    render.add_argument("--method", default="slerp", choices=METHODS, help="interpolation between keys")
+    render.add_argument("--codec", choices=("mpeg4", "h264", "mjpeg"), default=None,
+                        help="default: mpeg4 for .mp4, mjpeg for .avi; h264 plays in browsers")
+    render.add_argument("--opacity", type=float, default=1.0, help="of the mesh, 0..1 (default 1)")
+    render.set_defaults(func=cmd_render)
+    doctor = sub.add_parser("doctor", help="versions, off-screen OpenGL, JupyterLab settings, disk: what to fix")
+    doctor.set_defaults(func=cmd_doctor)
+    from .study import build_parser as study_parser
+    study_parser(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["study"]:                  # its own parser, options and --help included
-        from .study import main as study_main
-        return study_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
+        if args.command == "study":            # it records its own command line in its report
+            return args.func(args, argv[1:])
         return args.func(args)
     except HumocapError as exc:
         print(f"humocap: error: {exc}", file=sys.stderr)

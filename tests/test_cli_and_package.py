@@ -141,3 +141,66 @@ def test_cli_reports_file_system_errors_without_a_traceback(tmp_path, capsys):
     assert main(["check", str(folder)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("humocap: error:") and "keys.humocap.json" in err and "Traceback" not in err
+
+
+def _environment_without_the_notebook_extra(root: Path) -> Path:
+    """A real virtual environment with humocap and its [video] extra only (numpy, scipy,
+    OpenCV, PyAV: links to this environment's copies), and none of the notebook packages."""
+    import importlib.metadata as md
+    import os
+    import sysconfig
+    import venv
+    venv.create(root, with_pip=False)
+    python = root / "bin" / "python"
+    site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               capture_output=True, text=True, check=True).stdout.strip())
+    ours = Path(sysconfig.get_paths()["purelib"])
+    for dist in ("numpy", "scipy", "opencv-contrib-python-headless", "av"):
+        tops = {Path(str(f)).parts[0] for f in md.distribution(dist).files or []}
+        for top in tops:
+            if (ours / top).exists() and not (site / top).exists() and not top.endswith(".pth"):
+                os.symlink(ours / top, site / top)
+    (site / "humocap-checkout.pth").write_text(str(Path(humocap.__file__).resolve().parents[1]) + "\n")
+    return python
+
+
+def test_render_command_makes_an_overlay_video_without_the_notebook_extra(tmp_path):
+    from humocap.video import VideoSource, write_video
+    python = _environment_without_the_notebook_extra(tmp_path / "env")
+    for module in ("ipywidgets", "matplotlib", "pyvista", "trame", "anywidget", "IPython"):
+        probe = subprocess.run([str(python), "-c", f"import {module}"], capture_output=True, text=True)
+        assert probe.returncode != 0 and "ModuleNotFoundError" in probe.stderr, module
+    clip = tmp_path / "clip.mp4"
+    write_video(clip, [np.full((180, 320, 3), 30 + 5 * i, np.uint8) for i in range(24)], fps=12)
+    sk = Skeleton.humanoid()
+    keys = KeyframeSet(sk, 12, 24)
+    keys.set(0, Pose.rest(sk))
+    keys.set(20, Pose.rest(sk).with_joint(sk, "l_elbow", [-90, 0, 0], degrees=True))
+    keys.save(tmp_path / "k.humocap.json")
+    out = tmp_path / "overlay.mp4"
+    run = subprocess.run([str(python), "-m", "humocap.cli", "render", str(tmp_path / "k.humocap.json"), str(clip),
+                          "--to", str(out)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "done:" in run.stderr
+    with VideoSource(out) as v:
+        assert len(v) == 24 and v.size == (320, 180)
+        # the stick figure is drawn: the frame differs from the flat input
+        assert np.abs(v.frame(5).astype(int) - (30 + 25)).max() > 60
+    # an existing input is never the output
+    again = subprocess.run([str(python), "-m", "humocap.cli", "render", str(tmp_path / "k.humocap.json"),
+                            str(clip), "--to", str(clip)], capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "is the input file" in again.stderr
+
+
+def test_export_of_a_bvh_clip_writes_every_format(tmp_path, shared_data, capsys):
+    # before: `humocap export CLIP.bvh --to OUT.glb` always failed ("applies to a KeyframeSet only")
+    from humocap.io import bvh
+    clip = shared_data / "bvh" / "cmu_131_01_walk.bvh"
+    _, motion = bvh.load(clip)
+    for suffix in (".glb", ".gltf", ".bvh", ".csv", ".x3d", ".wrl"):
+        out = tmp_path / f"walk{suffix}"
+        assert main(["export", str(clip), "--to", str(out)]) == 0, (suffix, capsys.readouterr().err)
+        assert out.stat().st_size > 1000
+    assert (tmp_path / "walk.glb").read_bytes()[:4] == b"glTF"
+    _, back = bvh.load(tmp_path / "walk.bvh")
+    np.testing.assert_allclose(back.joint_positions(), motion.joint_positions(), atol=1e-4)
