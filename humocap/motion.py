@@ -21,13 +21,36 @@ from .interpolation import Method, check_method, interpolate_rotations
 from .rotations import euler_from_quat_per_joint, quat_from_euler_per_joint
 from .skeleton import Skeleton, forward_kinematics
 
-__all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES"]
+__all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES", "MAX_MOTION_BYTES",
+           "MAX_VALUE", "frame_limit"]
 
-#: The most frames a key-frame set (and so an interpolated motion) may have: 1,000,000
-#: frames is 11 hours at 25 fps, and its interpolated rotations for the 16-joint humanoid
-#: take 0.5 GB (F × J × 4 float64), its forward kinematics 2 GB.  A file asking for more
-#: is refused before anything is allocated.
-MAX_FRAMES = 1_000_000
+#: Memory budget of a motion (read from a file, or a key-frame set's frame count): frames × joints ×
+#: 32 bytes (one float64 quaternion per joint and frame, the size of ``Motion.rotations``;
+#: interpolation and forward kinematics take a few times that) may not exceed it.  A file
+#: that asks for more is refused before anything that size is allocated: 512 MiB is
+#: 16,777,216 joint-frames, e.g. 524,288 frames (2.4 h at 60 fps) of a 32-joint skeleton.
+MAX_MOTION_BYTES = 512 * 2**20
+
+#: Largest magnitude of a number read from a motion file (metres, degrees, radians,
+#: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
+#: corrupt cell, and would overflow when squared or summed.
+MAX_VALUE = 1e9
+
+
+
+
+def frame_limit(n_joints: int) -> int:
+    """The most frames a motion of ``n_joints`` joints may have: frames × joints × 32 bytes
+    ≤ :data:`MAX_MOTION_BYTES` (files asking for more are refused before allocating).
+
+    >>> frame_limit(16)
+    1048576
+    """
+    return MAX_MOTION_BYTES // (32 * max(int(n_joints), 1))
+
+
+#: The most frames of the 16-joint humanoid (:func:`frame_limit`): 11.6 hours at 25 fps.
+MAX_FRAMES = frame_limit(16)
 
 # Two keys whose rotation differs by more than this (and at most 180°) are "near 180°":
 # a small change of either flips which way slerp turns.
@@ -377,9 +400,10 @@ class KeyframeSet:
         if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
             if not (isinstance(n, float) and n.is_integer() and n >= 1):
                 raise HumocapError(f"n_frames: expected a positive whole number, got {n!r}")
-        if n > MAX_FRAMES:
-            raise HumocapError(f"n_frames: {n} frames is more than humocap handles ({MAX_FRAMES:,}: "
-                               "11 hours at 25 fps; see humocap.motion.MAX_FRAMES)")
+        limit = frame_limit(len(self.skeleton))
+        if n > limit:
+            raise HumocapError(f"n_frames: {n} frames is more than humocap handles for {len(self.skeleton)} "
+                               f"joints ({limit:,}; see humocap.motion.frame_limit)")
         n = int(n)
         keys = self.__dict__.get("_keys")
         if keys:

@@ -15,6 +15,7 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import humocap.motion
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -531,7 +532,7 @@ def test_the_frame_limit_follows_from_the_memory_budget(tmp_path, monkeypatch):
     """frames × joints × 32 bytes ≤ MAX_MOTION_BYTES, checked at 'Frames:' before the values."""
     assert bvh.frame_limit(16) * 16 * 32 == bvh.MAX_MOTION_BYTES == 512 * 2**20
     assert bvh.frame_limit(3) == bvh.MAX_MOTION_BYTES // 96
-    monkeypatch.setattr(bvh, "MAX_MOTION_BYTES", 3 * 32 * 2)          # 2 frames of 3 joints
+    monkeypatch.setattr(humocap.motion, "MAX_MOTION_BYTES", 3 * 32 * 2)          # 2 frames of 3 joints
     path = write(tmp_path, "small.bvh", "\n".join(SMALL) + "\n")
     with pytest.raises(FileFormatError, match="'Frames: 3' is more than the limit of 2 frames") as caught:
         bvh.load(path)

@@ -50,6 +50,11 @@ HOMES = {
 LAZY_UPWARD = {
     # KeyframeSet.save / KeyframeSet.load are conveniences over the file format's home
     ("humocap.motion", "humocap.io.keyframes"),
+    # export_overlay's mesh view draws with the PyVista scene, loaded only when asked for, so
+    # the stick-figure export (and `humocap render`) needs no PyVista
+    ("humocap.overlay", "humocap.render"),
+    # deprecated aliases humocap.render.View3D / interactive_view, for one release
+    ("humocap.render", "humocap.view3d"),
 }
 
 

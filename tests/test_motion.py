@@ -276,12 +276,12 @@ def test_pose_batch_checks_many_keys_at_once_and_names_the_bad_one(sk, rng):
 
 
 def test_n_frames_is_bounded_by_memory(sk):
-    from humocap.motion import MAX_FRAMES
+    from humocap.motion import MAX_FRAMES, frame_limit
     with pytest.raises(HumocapError, match="more than humocap handles"):
         KeyframeSet(sk, 25, 10**9)
     with pytest.raises(HumocapError, match="more than humocap handles"):
         KeyframeSet(sk, 25, 10**400)
-    assert KeyframeSet(sk, 25, MAX_FRAMES).n_frames == MAX_FRAMES
+    assert KeyframeSet(sk, 25, MAX_FRAMES).n_frames == MAX_FRAMES == frame_limit(len(sk))
     for bad in (True, 2.5, "100", 0):
         with pytest.raises(HumocapError, match="n_frames"):
             KeyframeSet(sk, 25, bad)

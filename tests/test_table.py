@@ -10,6 +10,7 @@ import csv
 import warnings
 from pathlib import Path
 
+import humocap.motion
 import numpy as np
 import pytest
 
@@ -275,7 +276,7 @@ def test_rows_beyond_the_frame_limit_are_refused_while_reading(tmp_path, monkeyp
     motion = small_motion(n=5)
     path = tmp_path / "m.csv"
     table.save_csv(path, motion)
-    monkeypatch.setattr(bvh, "MAX_MOTION_BYTES", 32 * len(motion.skeleton) * 3)    # 3 frames
+    monkeypatch.setattr(humocap.motion, "MAX_MOTION_BYTES", 32 * len(motion.skeleton) * 3)    # 3 frames
     with pytest.raises(FileFormatError, match=r"more than the limit of 3 rows .*MAX_MOTION_BYTES") as err:
         table.load_csv(path, motion.skeleton)
     assert err.value.line == 5                               # the 4th row of values

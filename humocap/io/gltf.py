@@ -125,8 +125,14 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeS
 
     Examples
     --------
-    >>> save("walk.glb", skeleton, motion)                      # doctest: +SKIP
-    >>> save("keys.gltf", keys.skeleton, keys)                  # doctest: +SKIP
+    >>> from humocap.io import bvh
+    >>> from humocap.retarget import keys_from_motion, retarget
+    >>> skeleton, motion = bvh.load("walk.bvh")
+    >>> save("walk.glb", skeleton, motion)                      # every frame
+    >>> keys = keys_from_motion(retarget(motion), every=18)
+    >>> save("keys.gltf", keys.skeleton, keys)                  # the keys, slerp in between
+    >>> open("walk.glb", "rb").read(4)
+    b'glTF'
     """
     suffix = Path(path).suffix.lower()
     if suffix not in (".glb", ".gltf"):

@@ -55,10 +55,10 @@ import re
 import numpy as np
 
 from ..errors import FileFormatError, HumocapError
-from ..motion import Motion
+from ..motion import MAX_MOTION_BYTES, MAX_VALUE, Motion, frame_limit
 from ..rotations import quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .bvh import MAX_MOTION_BYTES, MAX_VALUE, NICE_FPS, frame_limit, unwrapped_angles
+from .bvh import NICE_FPS, unwrapped_angles
 from .files import atomic_write_text
 
 __all__ = ["save_csv", "load_csv"]
@@ -110,8 +110,14 @@ def save_csv(path: str | os.PathLike, motion: Motion, *, degrees: bool = True) -
 
     Examples
     --------
-    >>> save_csv("walk.csv", motion)                            # doctest: +SKIP
-    >>> import pandas; pandas.read_csv("walk.csv")["l_knee.rx_deg"].plot()  # doctest: +SKIP
+    >>> from humocap.io import bvh
+    >>> from humocap.retarget import retarget
+    >>> motion = retarget(bvh.load("walk.bvh")[1])              # onto the humanoid
+    >>> save_csv("walk.csv", motion)
+    >>> import csv
+    >>> header = next(csv.reader(open("walk.csv")))
+    >>> header[:3], "l_knee.rx_deg" in header                   # e.g. pandas.read_csv("walk.csv")
+    (['frame', 'time_s', 'HumanoidRoot.x_m'], True)
     """
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")

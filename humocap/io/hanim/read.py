@@ -72,9 +72,8 @@ from xml.parsers import expat
 import numpy as np
 
 from ...errors import FileFormatError, HumocapError
-from ...motion import KeyframeSet, Pose
+from ...motion import MAX_VALUE, KeyframeSet, Pose, frame_limit
 from ...skeleton import Skeleton
-from ..bvh import MAX_VALUE, frame_limit
 from .names import JointNames, replay
 
 __all__ = ["MAX_DEPTH", "MAX_FRAMES", "HanimFile", "HanimImportInfo", "load_x3d", "read_x3d"]
@@ -401,8 +400,10 @@ def load_x3d(path: str | os.PathLike, *, skeleton: Skeleton | None = None,
 
     Examples
     --------
-    >>> keys = load_x3d("LOA1_WalkAnimation.x3d", fps=12)          # doctest: +SKIP
-    >>> motion = keys.interpolate("slerp")                          # doctest: +SKIP
+    >>> keys = load_x3d("LOA1_WalkAnimation.x3d", fps=12)          # the Web3D LOA1 walk
+    >>> motion = keys.interpolate("slerp")
+    >>> len(keys) > 1, len(motion) == keys.n_frames
+    (True, True)
     """
     path = os.fspath(path)
     skeleton = Skeleton.humanoid() if skeleton is None else skeleton

@@ -523,8 +523,14 @@ def save_x3d(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | None 
 
     Examples
     --------
-    >>> sk = Skeleton.humanoid()                                     # doctest: +SKIP
-    >>> save_x3d("walk.x3d", sk, keys=keys)                          # doctest: +SKIP
+    >>> from humocap import KeyframeSet, Pose
+    >>> sk = Skeleton.humanoid()
+    >>> keys = KeyframeSet(sk, 25, 50)
+    >>> keys.set(0, Pose.rest(sk))
+    >>> keys.set(49, Pose.rest(sk).with_joint(sk, "l_elbow", [-90, 0, 0], degrees=True))
+    >>> save_x3d("walk.x3d", sk, keys=keys)
+    >>> "HAnimHumanoid" in open("walk.x3d").read()
+    True
     """
     _save(path, _x3d_text, skeleton, motion, keys, method, angle_tolerance, position_tolerance)
 

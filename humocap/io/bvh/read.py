@@ -1,81 +1,5 @@
-"""BVH motion-capture files (Biovision Hierarchy): read what real files contain, write
-files Blender reads back to the same joint positions.
-
-Reading
--------
-:func:`load` gives the file's own skeleton and its motion in humocap's conventions
-(metres, +Y up, quaternions (w, x, y, z), see :mod:`humocap.rotations`);
-:func:`read` also returns a :class:`BvhInfo` saying what was found and guessed.
-
-* **Rotation channels.** A joint's rotation channels, in the order listed, give its
-  intrinsic Euler order: ``Zrotation Xrotation Yrotation`` is ``"ZXY"``,
-  ``R = Rz(a) @ Rx(b) @ Ry(c)`` with the angles (degrees in the file) in channel order.
-  Joints of one file may differ; each keeps its order in ``Skeleton.euler_orders``.  Axes
-  with no channel have angle 0 and are appended in x, y, z order (``"ZX"`` → ``"ZXY"``);
-  a joint with no rotation channel gets ``"XYZ"``.
-* **Position channels** may be on any joint, in any order, interleaved with the
-  rotations.  As in Blender's importer (``io_anim_bvh/import_bvh.py`` sets a pose bone's
-  location to ``bvh_loc - rest_head_local``, so that the OFFSET cancels out), the values
-  *replace* the joint's OFFSET, an axis without a channel counting as 0, and the
-  translation comes before the rotations wherever the channels are listed.  So the root's
-  world position is its position channels, nothing added; the root OFFSET is only its
-  rest position (``Skeleton.offsets[0]``), and a root without position channels stays
-  there.  Non-root joints with position channels get per-frame local offsets in
-  ``Motion.offsets``.  Joints with no channels at all are fixed.
-* **End Sites** are not joints: an End Site's OFFSET is the segment end of its joint.  A
-  joint with neither End Site nor children has a zero-length segment.  Segments start at
-  the joint and have radius 0.1 × length (drawing only).  Any number of 0 to 6 distinct
-  channels per joint is read; the skeleton is not ``symmetric``.
-* **Up axis.** ``up_axis="y"`` takes the file as it is.  ``up_axis="z"`` reads a Z-up file
-  (+Z up; a standing figure's depth along Y) and turns it into humocap's Y-up world by the
-  right-handed map ``(x, y, z) → (x, z, -y)``, a rotation of -90° about X: file +Z becomes
-  +Y (up), file +Y becomes -Z, x is kept.  Offsets, End Sites and positions are mapped
-  that way, rotations are conjugated (``q → (w, x, z, -y)``), and Euler orders have Y and
-  Z swapped (``"ZXY"`` → ``"YXZ"``), so that a rest pose stays the identity.
-* **Units.** Lengths are multiplied by ``scale`` into metres.  With ``scale=None`` it is
-  guessed from the rest height (extent along the up axis of the rest-pose joints and End
-  Sites, file units) by :data:`UNIT_GUESSES`: 100–250 centimetres, 1000–2500 millimetres,
-  40–90 inches, 20–40 CMU units (the CMU database's 1/0.45 inch, kept by the common BVH
-  conversions of it), anything else metres (with a warning unless it is 0.5–3).  What was
-  chosen is in :attr:`BvhInfo.unit` and :attr:`BvhInfo.scale`.
-* **Frame rate.** ``fps = 1 / frame_time``, replaced by the nearest of :data:`NICE_FPS`
-  (NTSC rates exact: 29.97 is 30000/1001) when within 1e-4 relative, or when the Frame
-  Time as written is that rate's frame time rounded to the digits shown and within 1e-3
-  relative (``.03333`` is 30 fps, although 1.0001e-4 off).  Otherwise the raw value.
-  :attr:`BvhInfo.frame_time` keeps the written value.
-* **Text.** UTF-8 (or Latin-1) with or without BOM; LF, CRLF or CR line ends; spaces and
-  tabs; blank lines anywhere; keywords and channel names in any case.  A joint name of
-  several words is joined with ``_`` (as Blender does).  ``Frames:`` must agree with the
-  number of lines of values.  Only one ROOT per file.
-
-Every problem with a file's contents raises :class:`humocap.errors.FileFormatError`
-naming the file, the line (``.line``, 1-based) and what was expected: a missing
-``HIERARCHY``, ``MOTION``, ``Frames:`` or ``Frame Time:``, an unknown keyword or channel,
-a non-number, NaN or infinity, a wrong number of values on a line of motion, unbalanced
-braces, a duplicate joint name, a frame count that disagrees with the motion lines.
-
-Limits, checked before anything that size is allocated, each error naming its limit: a
-number beyond ±:data:`MAX_VALUE` is out of range; more than :data:`MAX_JOINTS` joints are
-not read; ``Frames:`` may not exceed :func:`frame_limit` (frames × joints × 32 bytes ≤
-:data:`MAX_MOTION_BYTES`, the memory budget the CSV and H-Anim readers share).  A folder
-is a :class:`~humocap.errors.FileFormatError` ("is a folder").
-
-Writing
--------
-:func:`save` writes ``HIERARCHY``/``ROOT``/``JOINT``/``End Site``, ``OFFSET``,
-``CHANNELS``, ``MOTION``, ``Frames:``, ``Frame Time:`` with tab indents and LF line ends,
-Y-up, in metres (Blender's importer default, scale 1).  Channels: ``Xposition Yposition
-Zposition`` then the rotations on the root and on every joint whose per-frame offsets
-(``Motion.offsets``) differ from its rest offset in some frame; only the rotations
-elsewhere.  The rotation channels of a joint follow its Euler order
-(``Skeleton.euler_orders``, or ``channel_orders``).  OFFSETs, End Sites (the segment end of
-each leaf joint) and the Frame Time are written with the shortest digits that read back
-to the same float; motion values with ``precision`` decimals (default 6, like Blender's
-exporter).  Angles come from decomposing the quaternions and are unwrapped over frames
-(no ±360° jumps); they equal the original file's angles only up to equivalent rotations,
-so a load → save → load round trip keeps rotations and positions (to the written
-precision), not the angles themselves.  The file is replaced atomically.
-"""
+"""Reading BVH files: the tokenizer, the HIERARCHY and MOTION parsers, unit and frame-rate
+guesses, and the skeleton and motion in humocap's conventions (see :mod:`humocap.io.bvh`)."""
 
 from __future__ import annotations
 
@@ -86,67 +10,20 @@ import warnings
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
-from typing import Mapping, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import FileFormatError, HumocapError
-from ..motion import Motion
-from ..errors import GimbalLockWarning
-from ..rotations import euler_from_quat, quat_from_euler
-from ..skeleton import Skeleton
-from .files import atomic_write_text
+from ...errors import FileFormatError, HumocapError
+from ...motion import MAX_MOTION_BYTES, MAX_VALUE, Motion, frame_limit
+from ...rotations import quat_from_euler
+from ...skeleton import Skeleton
 
-__all__ = ["load", "read", "save", "BvhFile", "BvhInfo", "CHANNEL_NAMES", "UNIT_GUESSES",
-           "NICE_FPS", "MAX_JOINTS", "MAX_MOTION_BYTES", "MAX_VALUE", "frame_limit"]
+from .names import CHANNEL_NAMES, MAX_JOINTS, NICE_FPS, ROTATION_CHANNELS, UNIT_GUESSES
 
-CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+__all__ = ["BvhFile", "BvhInfo", "load", "read"]
 
-#: (unit, metres per unit, lowest and highest rest height in that unit) tried in turn
-#: when ``scale=None``; a rest height that fits none is read as metres.
-UNIT_GUESSES = (
-    ("centimetres", 0.01, 100.0, 250.0),
-    ("millimetres", 0.001, 1000.0, 2500.0),
-    ("inches", 0.0254, 40.0, 90.0),
-    ("CMU units", 0.0254 / 0.45, 20.0, 40.0),
-)
-
-#: Frame rates a Frame Time is rounded to when it is that close (see the module notes).
-NICE_FPS = tuple(sorted(
-    [1.0, 2.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0, 24.0, 25.0, 30.0, 48.0, 50.0, 60.0,
-     72.0, 90.0, 96.0, 100.0, 120.0, 144.0, 150.0, 180.0, 200.0, 240.0, 250.0, 300.0,
-     360.0, 480.0, 500.0, 960.0, 1000.0]
-    + [r * 1000.0 / 1001.0 for r in (24.0, 30.0, 60.0, 120.0, 240.0)]))
-
-#: Memory budget of a motion read from a file (BVH, CSV, H-Anim X3D): frames × joints ×
-#: 32 bytes (one float64 quaternion per joint and frame, the size of ``Motion.rotations``;
-#: interpolation and forward kinematics take a few times that) may not exceed it.  A file
-#: that asks for more is refused before anything that size is allocated: 512 MiB is
-#: 16,777,216 joint-frames, e.g. 524,288 frames (2.4 h at 60 fps) of a 32-joint skeleton.
-MAX_MOTION_BYTES = 512 * 2**20
-
-#: Largest magnitude of a number read from a motion file (metres, degrees, radians,
-#: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
-#: corrupt cell, and would overflow when squared or summed.
-MAX_VALUE = 1e9
-
-
-#: Most joints read from a BVH file: more than any rig has (fingers and face rigs have a few
-#: hundred), and the most that load in well under a second.
-MAX_JOINTS = 4096
-
-
-def frame_limit(n_joints: int) -> int:
-    """The most frames a file of ``n_joints`` joints may hold: frames × joints × 32 bytes
-    ≤ :data:`MAX_MOTION_BYTES`.
-
-    >>> frame_limit(16)
-    1048576
-    """
-    return MAX_MOTION_BYTES // (32 * max(int(n_joints), 1))
-
-
-_ROTATIONS = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
+_ROTATIONS = ROTATION_CHANNELS
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _NOT_NUMERIC = re.compile(r"[^0-9eE+\-.\s]")        # a character no number contains
@@ -620,8 +497,10 @@ def load(path: str | os.PathLike, *, scale: float | None = None,
 
     Examples
     --------
-    >>> skeleton, motion = load("walk.bvh")                     # doctest: +SKIP
-    >>> positions = motion.joint_positions()                    # doctest: +SKIP
+    >>> skeleton, motion = load("walk.bvh")                     # a CMU walk, 120 fps
+    >>> positions = motion.joint_positions()
+    >>> len(skeleton), positions.shape
+    (31, (994, 31, 3))
     """
     skeleton, motion, _ = read(path, scale=scale, up_axis=up_axis)
     return skeleton, motion
@@ -682,170 +561,3 @@ def _y_up(v: np.ndarray) -> np.ndarray:
 
 
 # ============================================================================ writing
-def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion, *,
-         channel_orders: Mapping[str, str] | Sequence[str] | str | None = None,
-         precision: int = 6) -> None:
-    """Write a motion as a BVH file (metres, Y-up, LF line ends), atomically.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-    skeleton : Skeleton
-        Joints are written depth-first, children in index order (the skeleton's own
-        order when it is depth-first, as loaded BVH skeletons and the built-in humanoid
-        are).  Names must be single words without braces.
-    motion : Motion
-        Its rotations ``(F, J, 4)`` and root positions drive ``skeleton``; joints whose
-        ``motion.offsets`` differ from their rest offset in some frame get position
-        channels.
-    channel_orders : str, sequence of str or mapping of joint name to str, optional
-        Rotation channel order per joint (a permutation of ``"XYZ"``); one string for all
-        joints, one per joint, or some joints by name.  Default: ``skeleton.euler_orders``.
-    precision : int
-        Decimals of the motion values (metres and degrees): 6 is 1 µm and 1e-6°.
-
-    Raises
-    ------
-    HumocapError
-        If the skeleton and motion disagree, an order is not a permutation of ``"XYZ"``
-        (BVH cannot write proper Euler orders such as ``"ZXZ"``), or a name cannot be
-        written.
-
-    Warns
-    -----
-    UserWarning
-        When a joint's rotation is at gimbal lock in its order in some frame: the angles
-        still give the exact rotation, but its angle curves may jump there.
-
-    Examples
-    --------
-    >>> skeleton, motion = load("walk.bvh")                     # doctest: +SKIP
-    >>> save("walk_copy.bvh", skeleton, motion)                 # doctest: +SKIP
-    """
-    if not isinstance(skeleton, Skeleton):
-        raise HumocapError(f"skeleton: expected a humocap Skeleton, got {type(skeleton).__name__}")
-    if not isinstance(motion, Motion):
-        raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")
-    if motion.rotations.shape[1] != len(skeleton):
-        raise HumocapError(f"motion: has {motion.rotations.shape[1]} joints, the skeleton has "
-                           f"{len(skeleton)}")
-    if isinstance(precision, bool) or not isinstance(precision, (int, np.integer)) \
-            or not 0 <= precision <= 17:
-        raise HumocapError(f"precision: expected a number of decimals from 0 to 17, got {precision!r}")
-    for name in skeleton.joint_names:
-        if not name or any(c.isspace() or c in "{}" for c in name):
-            raise HumocapError(f"skeleton: joint name {name!r} cannot be written to BVH; expected "
-                               "one word without braces")
-    motion.check_uniform("a BVH file")
-    orders = _channel_orders(skeleton, channel_orders)
-    angles = unwrapped_angles(skeleton, motion.rotations, orders)
-    moving = np.zeros(len(skeleton), dtype=bool)
-    moving[0] = True
-    if motion.offsets is not None:
-        moving[1:] = np.any(motion.offsets[:, 1:] != skeleton.offsets[1:], axis=0).any(axis=-1)
-    joint_order = _depth_first(skeleton.parents)
-    columns, channels = [], {}
-    for j in joint_order:
-        channels[j] = [_ROTATIONS[a] for a in orders[j]]
-        if moving[j]:
-            columns.append(motion.root_positions if j == 0 else motion.offsets[:, j])
-            channels[j] = list(CHANNEL_NAMES[:3]) + channels[j]
-        columns.append(angles[:, j])
-    values = np.round(np.concatenate(columns, axis=1), int(precision)) + 0.0
-    row = " ".join([f"%.{int(precision)}f"] * values.shape[1])
-    lines = _hierarchy_lines(skeleton, joint_order, channels)
-    lines += ["MOTION", f"Frames: {len(values)}", f"Frame Time: {_exact(1.0 / motion.fps)}"]
-    lines += [row % tuple(r) for r in values.tolist()]
-    atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-def _channel_orders(skeleton: Skeleton, channel_orders) -> list[str]:
-    names = skeleton.joint_names
-    if channel_orders is None:
-        orders = list(skeleton.euler_orders)
-    elif isinstance(channel_orders, str):
-        orders = [channel_orders] * len(names)
-    elif isinstance(channel_orders, Mapping):
-        unknown = [k for k in channel_orders if k not in names]
-        if unknown:
-            raise HumocapError(f"channel_orders: unknown joint {unknown[0]!r}")
-        orders = [channel_orders.get(n, o) for n, o in zip(names, skeleton.euler_orders)]
-    else:
-        orders = list(channel_orders)
-        if len(orders) != len(names):
-            raise HumocapError(f"channel_orders: expected {len(names)} orders, one per joint, "
-                               f"got {len(orders)}")
-    for name, order in zip(names, orders):
-        if not isinstance(order, str) or sorted(order) != ["X", "Y", "Z"]:
-            raise HumocapError(f"channel_orders: {name} has order {order!r}; BVH needs a permutation "
-                               "of 'XYZ' (pass channel_orders= for joints with proper Euler orders)")
-    return orders
-
-
-def unwrapped_angles(skeleton: Skeleton, rotations: np.ndarray, orders: list[str]) -> np.ndarray:
-    """Euler angles (F, J, 3), degrees, in each joint's order, as BVH and CSV files write
-    them: each angle unwrapped over frames (no step over 180°), the principal branch of the
-    decomposition kept, so every row gives its frame's rotation exactly.  (For smooth paths
-    that should also stay on one branch through gimbal lock, see
-    :func:`humocap.rotations.continuous_euler`.)  One warning names the joints at gimbal lock."""
-    angles = np.empty(rotations.shape[:2] + (3,))
-    locked = []
-    for j, order in enumerate(orders):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", GimbalLockWarning)
-            angles[:, j] = euler_from_quat(rotations[:, j], order, degrees=True)
-        for w in caught:
-            if issubclass(w.category, GimbalLockWarning):
-                locked.append(skeleton.joint_names[j])
-            else:
-                warnings.warn(w.message, w.category, stacklevel=3)
-    if locked:
-        warnings.warn(f"gimbal lock in the Euler angles of {', '.join(dict.fromkeys(locked))}: the "
-                      "written angles give the exact rotations, but their curves may jump there",
-                      UserWarning, stacklevel=3)
-    return np.unwrap(angles, period=360.0, axis=0) if len(angles) else angles
-
-
-def _depth_first(parents: np.ndarray) -> list[int]:
-    children: dict[int, list[int]] = {}
-    for j in range(1, len(parents)):
-        children.setdefault(int(parents[j]), []).append(j)
-    order, stack = [], [0]
-    while stack:
-        j = stack.pop()
-        order.append(j)
-        stack.extend(reversed(children.get(j, [])))
-    return order
-
-
-def _hierarchy_lines(skeleton: Skeleton, joint_order: list[int],
-                     channels: dict[int, list[str]]) -> list[str]:
-    depth = {0: 0}
-    lines = ["HIERARCHY"]
-    open_blocks: list[int] = []                   # joints whose '}' is still to come
-    for j in joint_order:
-        parent = int(skeleton.parents[j])
-        if j:
-            depth[j] = depth[parent] + 1
-        while open_blocks and open_blocks[-1] != parent:
-            lines.append("\t" * depth[open_blocks.pop()] + "}")
-        pad = "\t" * depth[j]
-        lines += [f"{pad}{'JOINT' if j else 'ROOT'} {skeleton.joint_names[j]}", pad + "{",
-                  f"{pad}\tOFFSET {_vector(skeleton.offsets[j])}",
-                  f"{pad}\tCHANNELS {len(channels[j])} {' '.join(channels[j])}"]
-        if not np.any(skeleton.parents == j):
-            lines += [f"{pad}\tEnd Site", f"{pad}\t{{",
-                      f"{pad}\t\tOFFSET {_vector(skeleton.segment_ends[j])}", f"{pad}\t}}"]
-        open_blocks.append(j)
-    while open_blocks:
-        lines.append("\t" * depth[open_blocks.pop()] + "}")
-    return lines
-
-
-def _exact(x: float) -> str:
-    """Shortest positional digits that read back to the same float (no exponent)."""
-    return np.format_float_positional(float(x) + 0.0, unique=True, trim="-")
-
-
-def _vector(v: np.ndarray) -> str:
-    return " ".join(_exact(x) for x in v)
