@@ -33,28 +33,44 @@ Writes are atomic (:mod:`humocap.io.files`): a crash or a kill at any moment lea
 either the old file or the new one, never a torn one.
 Loading validates every field and raises :class:`humocap.errors.FileFormatError`
 naming the file and the field.  Nothing in a file is executed (plain ``json``).
+Saving runs the same checks first (:func:`dumps`), so humocap never writes a file that it
+would refuse to load.
+
+Limits: integers of more than 18 digits are refused (they cannot be frame counts or
+positions); ``n_frames`` is refused when the motion interpolated over it would not fit
+:data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 from ..motion import KeyframeSet, Pose
-from ..rotations import EULER_ORDERS
+from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .files import atomic_write_text
+from .files import FileStamp, atomic_write_text, read_stamped
 
-__all__ = ["FORMAT", "VERSION", "save", "load", "to_dict", "from_dict", "atomic_write_text"]
+__all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
+           "dumps", "loads", "to_dict", "from_dict", "atomic_write_text"]
 
 FORMAT = "humocap-keyframes"
 VERSION = 1
+
+#: Memory budget of one interpolated motion, bytes: a key file's ``n_frames`` is refused
+#: when ``n_frames × joints × 4 × 8`` (its float64 quaternions) exceeds it.  2 GiB: about
+#: 39 hours of 30 fps video for the 16-joint humanoid.
+MAX_MOTION_BYTES = 2 * 1024 ** 3
+
+_MAX_INT_DIGITS = 18          # |n| < 10**18: exact in int64, far below float overflow
+_EULER_TOL = 1e-6             # rad: entered Euler angles and their quaternion must agree
 
 _CONVENTIONS = {
     "quaternion": "Hamilton (w, x, y, z), unit, local to the parent joint",
@@ -65,9 +81,14 @@ _CONVENTIONS = {
 }
 
 
+def max_frames(n_joints: int) -> int:
+    """The most frames a motion of ``n_joints`` joints may have (:data:`MAX_MOTION_BYTES`)."""
+    return MAX_MOTION_BYTES // (max(int(n_joints), 1) * 4 * 8)
+
+
 # ----------------------------------------------------------------------------- writing
 def to_dict(keys: KeyframeSet) -> dict[str, Any]:
-    """The JSON-ready document for a KeyframeSet."""
+    """The JSON-ready document for a KeyframeSet (not checked: see :func:`dumps`)."""
     sk = keys.skeleton
     doc_keys = []
     for frame, pose in keys.items():
@@ -89,11 +110,28 @@ def to_dict(keys: KeyframeSet) -> dict[str, Any]:
     }
 
 
-def save(keys: KeyframeSet, path: str | os.PathLike) -> None:
-    """Write ``keys`` to ``path`` atomically."""
+def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>") -> str:
+    """The text of the key-frame file for ``keys``, checked as :func:`load` checks a file.
+
+    Raises
+    ------
+    FileFormatError
+        If :func:`load` would refuse the result (e.g. a key at frame 150 with
+        ``n_frames`` 100), naming ``path`` and the field; nothing is written then.
+    """
     if not isinstance(keys, KeyframeSet):
         raise HumocapError(f"keys: expected a KeyframeSet, got {type(keys).__name__}")
-    atomic_write_text(path, _format(to_dict(keys)) + "\n")
+    doc = to_dict(keys)
+    _validate(doc, _Reader(path, writing=True))
+    return _format(doc) + "\n"
+
+
+def save(keys: KeyframeSet, path: str | os.PathLike) -> FileStamp:
+    """Write ``keys`` to ``path`` atomically, after the checks :func:`load` makes.
+
+    Returns the new file's :class:`~humocap.io.files.FileStamp`.
+    """
+    return atomic_write_text(path, dumps(keys, path))
 
 
 def _format(value: Any, depth: int = 0, key: str = "") -> str:
@@ -112,13 +150,24 @@ def _format(value: Any, depth: int = 0, key: str = "") -> str:
 
 
 # ----------------------------------------------------------------------------- reading
+class _Digits(str):
+    """An integer literal too long to be a number in a key file (kept as its digits)."""
+
+
+def _parse_int(text: str) -> int | _Digits:
+    return int(text) if len(text) <= _MAX_INT_DIGITS else _Digits(text)
+
+
 class _Reader:
     """Typed access to a parsed document that reports the failing field."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, writing: bool = False):
         self.path = os.fspath(path)
+        self.writing = writing
 
     def fail(self, field: str, message: str) -> FileFormatError:
+        if self.writing:
+            message = f"not saved, the file would not load: {message}"
         return FileFormatError(self.path, message, field=field)
 
     def get(self, obj: dict, key: str, where: str, *, optional: bool = False) -> Any:
@@ -131,11 +180,16 @@ class _Reader:
         return obj[key]
 
     def number(self, v: Any, field: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or isinstance(v, _Digits):
             raise self.fail(field, f"expected a number, got {_kind(v)}")
         if not math.isfinite(v):
             raise self.fail(field, f"expected a finite number, got {v}")
         return float(v)
+
+    def whole(self, v: Any, field: str, what: str) -> int:
+        if isinstance(v, bool) or type(v) is not int:
+            raise self.fail(field, f"expected {what}, got {_kind(v)}")
+        return v
 
     def vector(self, v: Any, n: int, field: str, what: str = "numbers") -> np.ndarray:
         if not isinstance(v, list) or len(v) != n:
@@ -144,7 +198,7 @@ class _Reader:
         return np.array([self.number(x, f"{field}[{i}]") for i, x in enumerate(v)])
 
     def string(self, v: Any, field: str) -> str:
-        if not isinstance(v, str):
+        if not isinstance(v, str) or isinstance(v, _Digits):
             raise self.fail(field, f"expected a string, got {_kind(v)}")
         return v
 
@@ -153,10 +207,32 @@ class _Reader:
             raise self.fail(field, f"expected a list, got {_kind(v)}")
         return v
 
+    def plain(self, v: Any, field: str) -> None:
+        """Check free-form JSON (video, camera, editor): finite numbers, no huge integers."""
+        stack = [(v, field)]
+        while stack:
+            value, where = stack.pop()
+            if isinstance(value, _Digits):
+                raise self.fail(where, f"expected a number of at most {_MAX_INT_DIGITS} digits, "
+                                f"got {_kind(value)}")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise self.fail(where, f"expected a finite number, got {value}")
+            if isinstance(value, dict):
+                for k, item in value.items():
+                    if not isinstance(k, str):
+                        raise self.fail(where, f"expected text keys, got {_kind(k)}")
+                    stack.append((item, f"{where}.{k}"))
+            elif isinstance(value, (list, tuple)):
+                stack.extend((item, f"{where}[{i}]") for i, item in enumerate(value))
+            elif not (value is None or isinstance(value, (str, bool, int, float))):
+                raise self.fail(where, f"expected a JSON value, got {type(value).__name__}")
+
 
 def _kind(v: Any) -> str:
     if v is None:
         return "null"
+    if isinstance(v, _Digits):
+        return f"a {len(v.lstrip('-'))}-digit whole number"
     return {bool: "true/false", str: "a string", list: "a list", dict: "an object",
             int: "a number", float: "a number"}.get(type(v), type(v).__name__)
 
@@ -222,18 +298,36 @@ def _skeleton(r: _Reader, d: Any) -> Skeleton:
         raise r.fail("skeleton", str(exc)) from None
 
 
-def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
-    """Validate a parsed document and build the KeyframeSet."""
-    r = _Reader(path)
+class _Keys(NamedTuple):
+    """The keys of a document as arrays, every value checked."""
+
+    frames: np.ndarray          # (K,) int
+    roots: np.ndarray           # (K, 3)
+    quats: np.ndarray           # (K, J, 4), as written (unit within 1e-6)
+    euler: np.ndarray           # (E, J, 3), for the keys in `entered`
+    entered: np.ndarray         # (E,) indices of the keys with Euler angles
+
+
+class _Document(NamedTuple):
+    fps: float
+    n_frames: int
+    video: dict | None
+    camera: dict | None
+    notes: str
+    editor: dict | None
+    skeleton: Skeleton
+    keys: _Keys
+
+
+def _validate(doc: Any, r: _Reader) -> _Document:
+    """Every check of a parsed document (loading a file and, before writing, saving one)."""
     if not isinstance(doc, dict):
         raise r.fail("", f"expected a JSON object at the top, got {_kind(doc)}")
     fmt = doc.get("format")
     if fmt != FORMAT:
         raise r.fail("format", f"expected {FORMAT!r}: this is not a humocap key-frame file "
                      f"(format is {fmt!r})")
-    version = r.get(doc, "version", "")
-    if isinstance(version, bool) or not isinstance(version, int):
-        raise r.fail("version", f"expected a whole number, got {_kind(version)}")
+    version = r.whole(r.get(doc, "version", ""), "version", "a whole number")
     if version > VERSION:
         raise r.fail("version", f"the file is format version {version}, written by a newer humocap; "
                      f"this humocap reads versions up to {VERSION}. Upgrade humocap to open it")
@@ -243,46 +337,115 @@ def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> Key
     if fps <= 0:
         raise r.fail("fps", f"expected a positive frame rate, got {fps}")
     n_frames = r.get(doc, "n_frames", "")
-    if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
-        raise r.fail("n_frames", f"expected a positive whole number, got {n_frames!r}")
+    if isinstance(n_frames, bool) or type(n_frames) is not int or n_frames < 1:
+        raise r.fail("n_frames", f"expected a positive whole number, got "
+                     f"{_kind(n_frames) if isinstance(n_frames, _Digits) else repr(n_frames)}")
     video = r.get(doc, "video", "", optional=True)
     camera = r.get(doc, "camera", "", optional=True)
     editor = r.get(doc, "editor", "", optional=True)
     for name, v in (("video", video), ("camera", camera), ("editor", editor)):
         if v is not None and not isinstance(v, dict):
             raise r.fail(name, f"expected an object or null, got {_kind(v)}")
+        r.plain(v, name)
     notes = r.get(doc, "notes", "", optional=True) or ""
     notes = r.string(notes, "notes")
     skeleton = _skeleton(r, r.get(doc, "skeleton", ""))
-    out = KeyframeSet(skeleton, fps, n_frames, video=video, camera=camera, notes=notes, editor=editor)
+    limit = max_frames(len(skeleton))
+    if n_frames > limit:
+        need = n_frames * len(skeleton) * 32 / 1024 ** 3
+        raise r.fail("n_frames", f"{n_frames} frames of {len(skeleton)} joints would need {need:.3g} GiB "
+                     f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
+                     f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 3:g} GiB, at most {limit} frames "
+                     "for this skeleton")
+    keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
+    return _Document(fps, n_frames, video, camera, notes, editor, skeleton, keys)
+
+
+def _keys(r: _Reader, entries: list, skeleton: Skeleton, n_frames: int) -> _Keys:
+    """The keys, checked in bulk: one pass of dict look-ups, then numpy over all keys.
+    Anything irregular is handed to :func:`_key_errors`, which names the field."""
     names = skeleton.joint_names
-    for k, entry in enumerate(r.listof(r.get(doc, "keys", ""), "keys")):
+    name_set = set(names)
+    n, nj = len(entries), len(names)
+    frames = np.empty(n, dtype=np.int64)
+    roots, quat_rows, euler_rows, entered = [], [], [], []
+    for k, entry in enumerate(entries):
+        if type(entry) is not dict:
+            _key_errors(r, entries, names, start=k)
+        frame, root, rot = entry.get("frame"), entry.get("root_position"), entry.get("rotations")
+        if type(frame) is not int or type(rot) is not dict or rot.keys() != name_set:
+            _key_errors(r, entries, names, start=k)
+        frames[k] = frame
+        roots.append(root)
+        quat_rows.extend(map(rot.__getitem__, names))
+        eul = entry.get("euler")
+        if eul is not None:
+            if type(eul) is not dict or eul.keys() != name_set:
+                _key_errors(r, entries, names, start=k)
+            euler_rows.extend(map(eul.__getitem__, names))
+            entered.append(k)
+    roots_a = _numbers(roots, 3)
+    quats = _numbers(quat_rows, 4)
+    euler = _numbers(euler_rows, 3)
+    if roots_a is None or quats is None or euler is None:
+        _key_errors(r, entries, names, start=0)
+    quats = quats.reshape(n, nj, 4)
+    euler = euler.reshape(len(entered), nj, 3)
+    entered_a = np.array(entered, dtype=np.int64)
+
+    outside = np.flatnonzero((frames < 0) | (frames >= n_frames))
+    if outside.size:
+        k = int(outside[0])
+        raise r.fail(f"keys[{k}].frame", f"frame {frames[k]} is outside the video (0 to {n_frames - 1})")
+    order = np.argsort(frames, kind="stable")
+    again = order[1:][frames[order[1:]] == frames[order[:-1]]]
+    if again.size:
+        k = int(again.min())
+        raise r.fail(f"keys[{k}].frame", f"a second key at frame {frames[k]}")
+    norms = np.linalg.norm(quats, axis=-1)
+    bad = np.argwhere(np.abs(norms - 1) > 1e-6)
+    if bad.size:
+        k, j = map(int, bad[0])
+        raise r.fail(f"keys[{k}].rotations.{names[j]}",
+                     f"key at frame {frames[k]}: expected a unit quaternion, norm is {norms[k, j]:.6g}")
+    if len(entered_a):
+        off = quat_angle(quat_from_euler_per_joint(euler, skeleton.euler_orders), quats[entered_a])
+        bad = np.argwhere(off > _EULER_TOL)
+        if bad.size:
+            e, j = map(int, bad[0])
+            k = int(entered_a[e])
+            raise r.fail(f"keys[{k}].euler.{names[j]}",
+                         f"key at frame {frames[k]}: the Euler angles of {names[j]} describe another "
+                         f"rotation than keys[{k}].rotations.{names[j]} ({np.degrees(off[e, j]):.3g}° "
+                         f"apart; they must agree within {_EULER_TOL:g} rad)")
+    return _Keys(frames, roots_a, quats, euler, entered_a)
+
+
+def _numbers(rows: list, width: int) -> np.ndarray | None:
+    """``rows`` (lists of ``width`` finite JSON numbers) as an (N, width) array, or None."""
+    if not rows:
+        return np.zeros((0, width))
+    if set(map(type, rows)) != {list} or set(map(len, rows)) != {width}:
+        return None
+    if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
+        return None                                      # strings, true/false, null, huge integers
+    a = np.array(rows, dtype=np.float64)
+    return a if np.isfinite(a).all() else None
+
+
+def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int) -> None:
+    """Raise the error of the first irregular key from ``start`` on, naming its field."""
+    for k in range(start, len(entries)):
+        entry = entries[k]
         w = f"keys[{k}]"
         frame = r.get(entry, "frame", w)
-        if isinstance(frame, bool) or not isinstance(frame, int):
-            raise r.fail(f"{w}.frame", f"expected a whole frame index, got {_kind(frame)}")
-        if not 0 <= frame < n_frames:
-            raise r.fail(f"{w}.frame", f"frame {frame} is outside the video (0 to {n_frames - 1})")
-        if frame in out:
-            raise r.fail(f"{w}.frame", f"a second key at frame {frame}")
-        root = r.vector(r.get(entry, "root_position", w), 3, f"{w}.root_position")
-        quats = _per_joint(r, r.get(entry, "rotations", w), names, 4, f"{w}.rotations",
-                           "numbers (w, x, y, z)")
-        norms = np.linalg.norm(quats, axis=1)
-        bad = np.flatnonzero(np.abs(norms - 1) > 1e-6)
-        if bad.size:
-            j = int(bad[0])
-            raise r.fail(f"{w}.rotations.{names[j]}", f"expected a unit quaternion, norm is {norms[j]:.6g}")
-        euler = None
+        r.whole(frame, f"{w}.frame", "a whole frame index")
+        r.vector(r.get(entry, "root_position", w), 3, f"{w}.root_position")
+        _per_joint(r, r.get(entry, "rotations", w), names, 4, f"{w}.rotations", "numbers (w, x, y, z)")
         e = r.get(entry, "euler", w, optional=True)
         if e is not None:
-            euler = _per_joint(r, e, names, 3, f"{w}.euler", "angles in radians")
-        try:
-            pose = Pose(root, quats, euler)
-        except HumocapError as exc:
-            raise r.fail(w, str(exc)) from None
-        out.set(frame, pose)
-    return out
+            _per_joint(r, e, names, 3, f"{w}.euler", "angles in radians")
+    raise r.fail("keys", "the keys are not as expected")      # pragma: no cover - a bulk check missed nothing
 
 
 def _per_joint(r: _Reader, obj: Any, names: tuple[str, ...], n: int, field: str, what: str) -> np.ndarray:
@@ -298,26 +461,65 @@ def _per_joint(r: _Reader, obj: Any, names: tuple[str, ...], n: int, field: str,
     return np.stack([r.vector(obj[name], n, f"{field}.{name}", what) for name in names])
 
 
-def load(path: str | os.PathLike) -> KeyframeSet:
-    """Read and validate a key-frame file."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such key-frame file") from None
-    except IsADirectoryError:
-        raise FileFormatError(path, "is a directory, expected a key-frame file") from None
-    if not raw.strip():
+def _build(d: _Document, r: _Reader) -> KeyframeSet:
+    out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
+                      editor=d.editor)
+    ks = d.keys
+    euler_of = dict(zip(ks.entered.tolist(), ks.euler))
+    for k, frame in enumerate(ks.frames.tolist()):
+        try:
+            pose = Pose(ks.roots[k], ks.quats[k], euler_of.get(k))
+            out.set(frame, pose)
+        except HumocapError as exc:
+            raise r.fail(f"keys[{k}]", f"key at frame {frame}: {exc}") from None
+    return out
+
+
+def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
+    """Validate a parsed document and build the KeyframeSet."""
+    r = _Reader(path)
+    return _build(_validate(doc, r), r)
+
+
+def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
+    """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
+    if isinstance(text, bytes):
+        if not text.strip():
+            raise FileFormatError(path, "the file is empty")
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
+    if not text.strip():
         raise FileFormatError(path, "the file is empty")
     try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
-    try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         hint = " (the file looks cut short)" if exc.pos >= len(text.rstrip()) else ""
         raise FileFormatError(path, f"not valid JSON: {exc.msg}{hint}", line=exc.lineno) from None
     except RecursionError:
         raise FileFormatError(path, "not valid JSON: nested too deeply") from None
     return from_dict(doc, path)
+
+
+def load_stamped(path: str | os.PathLike) -> tuple[KeyframeSet, FileStamp]:
+    """Read and validate a key-frame file; also return the :class:`~humocap.io.files.FileStamp`
+    of the bytes read (to detect another writer later, see :class:`humocap.session.PoseSession`).
+
+    Stale temporary files of the file (left by a killed writer) are removed first.
+    """
+    path = Path(path)
+    try:
+        raw, stamp = read_stamped(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such key-frame file") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "is a directory, expected a key-frame file") from None
+    except PermissionError as exc:
+        raise FileFormatError(path, f"cannot be read: {exc.strerror or exc}") from None
+    return loads(raw, path), stamp
+
+
+def load(path: str | os.PathLike) -> KeyframeSet:
+    """Read and validate a key-frame file (see :func:`load_stamped`)."""
+    return load_stamped(path)[0]
