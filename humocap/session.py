@@ -19,26 +19,68 @@ Editing rules (what a user of an animation tool expects):
 * Joint angles are the Euler angles as entered (radians, each joint's order); they are
   recomputed from the quaternion only when the frame or the keys change, never while
   one is being edited (that is what makes Euler sliders jump near gimbal lock).
+
+Another editor of the same file (a second session, editor or process): the session
+remembers the file's :class:`~humocap.io.files.FileStamp` (mtime, size, SHA-256) from
+when it read or last wrote it, and every write checks it under the file's lock.  If the
+file changed meanwhile nothing is overwritten: :attr:`PoseSession.conflict` holds the
+:class:`~humocap.io.files.WriteConflict` (also the autosave error, for a status line)
+until :meth:`~PoseSession.reload`, :meth:`~PoseSession.merge` or
+:meth:`~PoseSession.save_as` resolves it.  A failed autosave that is still failing when
+the interpreter exits is reported on stderr (file, unsaved changes, reason), and the
+keys are rescued to a file beside it.
 """
 
 from __future__ import annotations
 
 import atexit
 import os
+import sys
+import tempfile
 import threading
 import time
 import weakref
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Hashable
+from typing import Callable, Hashable, Iterable, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from .errors import HumocapError
 from .interpolation import METHODS, Method
+from .io import files, keyframes
+from .io.files import FileStamp, WriteConflict
 from .motion import KeyframeSet, Motion, Pose
 
-__all__ = ["PoseSession"]
+__all__ = ["PoseSession", "Merge", "WriteConflict"]
+
+_ON_DISK = object()
+
+
+@dataclass(frozen=True)
+class Merge:
+    """What :meth:`PoseSession.merge` did (or, with ``apply=False``, would do).
+
+    Attributes
+    ----------
+    path : Path
+        The key file merged with.
+    added : tuple of int
+        Key frames only the file had: taken into the session.
+    conflicts : tuple of int
+        Key frames both have with different poses.
+    taken_from_theirs : tuple of int
+        The conflicting frames where the file's pose was taken (the others kept this
+        session's pose).
+    applied : bool
+    """
+
+    path: Path
+    added: tuple[int, ...]
+    conflicts: tuple[int, ...]
+    taken_from_theirs: tuple[int, ...]
+    applied: bool
 
 
 class _Autosaver:
@@ -128,12 +170,29 @@ _OPEN: "weakref.WeakSet[PoseSession]" = weakref.WeakSet()
 
 @atexit.register
 def _save_open_sessions() -> None:
-    """At interpreter exit (a kernel restart, the end of a script) write what is pending."""
+    """At interpreter exit (a kernel restart, the end of a script) write what is pending;
+    a write that fails is reported loudly on stderr and the keys are rescued."""
     for session in list(_OPEN):
         try:
             session.close()
-        except Exception:  # nothing more can be done at exit; the last complete file stays
-            pass
+        except BaseException as exc:  # noqa: BLE001 - at exit: report, never raise
+            _report_at_exit(session, exc)
+
+
+def _report_at_exit(session: "PoseSession", exc: BaseException) -> None:
+    n = session.unsaved_changes
+    lines = [f"humocap: AUTOSAVE FAILED: {n} unsaved change{'' if n == 1 else 's'} to the key frames of "
+             f"{session.path} {'were' if n != 1 else 'was'} NOT written to it: {type(exc).__name__}: {exc}"]
+    if n:
+        try:
+            lines.append(f"humocap: the session's keys were rescued to {session.rescue()}")
+        except BaseException as err:  # noqa: BLE001
+            lines.append(f"humocap: the keys could not be rescued either ({type(err).__name__}: {err})")
+    bar = "!" * 78
+    try:
+        print("\n".join([bar, *lines, bar]), file=sys.stderr, flush=True)
+    except Exception:  # stderr closed
+        pass
 
 
 class PoseSession:
@@ -150,25 +209,50 @@ class PoseSession:
     auto_key : bool
         Record every edit as the key of the current frame.
     autosave : bool
+    stamp : humocap.io.files.FileStamp or None, optional
+        What the file at ``path`` was when ``keys`` were read from it (from
+        :func:`humocap.io.keyframes.load_stamped`; None: there was no file).  By default
+        the file as it is now; :meth:`open` passes the stamp of the bytes it read.
+
+    Attributes
+    ----------
+    conflict : humocap.io.files.WriteConflict or None
+        Set when a write found that the file had changed on disk (another editor):
+        nothing is written until :meth:`reload`, :meth:`merge` or :meth:`save_as`.
     """
 
     def __init__(self, keys: KeyframeSet, path: str | os.PathLike | None = None, *,
-                 method: Method = "slerp", auto_key: bool = True, autosave: bool = True):
+                 method: Method = "slerp", auto_key: bool = True, autosave: bool = True,
+                 stamp: FileStamp | None | object = _ON_DISK):
         self.keys = keys
         self.path = None if path is None else Path(path)
         self.auto_key = auto_key
         self._lock = threading.RLock()
+        self._write_lock = threading.Lock()    # one write (check, write, new stamp) at a time
         self._method: str = "slerp"
         self.method = method
         self._version = 0                      # bumps on every change of the keys
-        self._motion_cache: dict[str, tuple[int, Motion]] = {}
-        self._undo: list[tuple[dict[int, Pose], int, Hashable]] = []
-        self._redo: list[tuple[dict[int, Pose], int]] = []
+        self._saved_version = 0                # the version the file holds
+        self._unsaved_extra = 0                # metadata changes since the last write
+        self._motion_cache: dict[str, tuple[tuple[int, int], Motion]] = {}
+        self._undo: list[tuple[object, int, Hashable]] = []
+        self._redo: list[tuple[object, int]] = []
         self._pending_edit = False
+        self.conflict: WriteConflict | None = None
+        if self.path is None:
+            self._stamp: FileStamp | None = None
+        else:
+            self._stamp = FileStamp.of(self.path) if stamp is _ON_DISK else stamp  # type: ignore[assignment]
         self.frame = 0
         self.pose = self.pose_at(0)
         self._autosaver = _Autosaver(self._save_now) if (autosave and self.path is not None) else None
         _OPEN.add(self)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike, **kwargs) -> "PoseSession":
+        """A session on the key file ``path`` (read and validated), watching it for other writers."""
+        keys, stamp = keyframes.load_stamped(path)
+        return cls(keys, path, stamp=stamp, **kwargs)
 
     # ------------------------------------------------------------------ reading
     @property
@@ -194,11 +278,12 @@ class PoseSession:
         """The interpolated motion over every frame (cached until the keys change)."""
         method = method or self._method
         with self._lock:
+            state = (self._version, self.keys.n_frames)
             cached = self._motion_cache.get(method)
-            if cached is not None and cached[0] == self._version:
+            if cached is not None and cached[0] == state:
                 return cached[1]
             motion = self.keys.interpolate(method)
-            self._motion_cache[method] = (self._version, motion)
+            self._motion_cache[method] = (state, motion)
             return motion
 
     def pose_at(self, frame: int, method: str | None = None) -> Pose:
@@ -309,10 +394,16 @@ class PoseSession:
         self._changed()
 
     # ------------------------------------------------------------------ undo
+    def _snapshot(self) -> object:
+        return dict(self.keys._keys)
+
+    def _put(self, snapshot: object) -> None:
+        self.keys._keys = dict(snapshot)  # type: ignore[call-overload]
+
     def _checkpoint(self, group: Hashable, merge: bool) -> None:
         if merge and self._undo and self._undo[-1][2] == group:
             return                              # same control, same frame: one step
-        self._undo.append((dict(self.keys._keys), self.frame, group if merge else None))
+        self._undo.append((self._snapshot(), self.frame, group if merge else None))
         del self._undo[:-200]                   # bounded history
         self._redo.clear()
 
@@ -334,7 +425,7 @@ class PoseSession:
             if not self._undo:
                 raise HumocapError("nothing to undo")
             keys, frame, _ = self._undo.pop()
-            self._redo.append((dict(self.keys._keys), self.frame))
+            self._redo.append((self._snapshot(), self.frame))
             self._restore(keys, frame)
 
     def redo(self) -> None:
@@ -342,11 +433,11 @@ class PoseSession:
             if not self._redo:
                 raise HumocapError("nothing to redo")
             keys, frame = self._redo.pop()
-            self._undo.append((dict(self.keys._keys), self.frame, None))
+            self._undo.append((self._snapshot(), self.frame, None))
             self._restore(keys, frame)
 
-    def _restore(self, keys: dict[int, Pose], frame: int) -> None:
-        self.keys._keys = dict(keys)
+    def _restore(self, keys: object, frame: int) -> None:
+        self._put(keys)
         self.frame = frame
         self._pending_edit = False
         self._changed()
@@ -358,17 +449,49 @@ class PoseSession:
         if self._autosaver is not None:
             self._autosaver.request()
 
+    def metadata_changed(self) -> None:
+        """The KeyframeSet's metadata (camera, notes, n_frames, video) changed, not its keys:
+        autosave it and count it as an unsaved change, without a new key version (the
+        cached motions stay, unless ``n_frames`` changed) or an undo step."""
+        with self._lock:
+            self._unsaved_extra += 1
+        if self._autosaver is not None:
+            self._autosaver.request()
+
+    @property
+    def unsaved_changes(self) -> int:
+        """Changes (of keys and metadata) made since the file was last written."""
+        return self._version - self._saved_version + self._unsaved_extra
+
     def _save_now(self) -> None:
-        from .io.keyframes import _format, atomic_write_text, to_dict
-        with self._lock:                        # a consistent snapshot; the write is outside
-            text = _format(to_dict(self.keys)) + "\n"
-        atomic_write_text(self.path, text)
+        with self._write_lock:
+            with self._lock:                    # a consistent snapshot; the write is outside
+                if self.conflict is not None:
+                    raise self.conflict         # never overwrite the other editor's file
+                path, expect = self.path, self._stamp
+                version, extra = self._version, self._unsaved_extra
+                text = keyframes.dumps(self.keys, path)
+            try:
+                stamp = files.atomic_write_text(path, text, expect=expect)
+            except WriteConflict as exc:
+                self.conflict = exc
+                raise
+            with self._lock:
+                self._stamp = stamp
+                self._saved_version = max(self._saved_version, version)
+                self._unsaved_extra -= min(extra, self._unsaved_extra)
 
     def save(self, path: str | os.PathLike | None = None) -> None:
-        """Write the keys now (to ``path`` or the session's file) and wait for it."""
+        """Write the keys now (to ``path`` or the session's file) and wait for it.
+
+        A ``path`` other than the session's file gets a copy (the session stays on its
+        file; see :meth:`save_as`).  Raises :class:`WriteConflict` if the session's file
+        was changed by another editor.
+        """
         if path is not None and (self.path is None or Path(path) != self.path):
             with self._lock:
-                self.keys.save(path)
+                text = keyframes.dumps(self.keys, path)
+            files.atomic_write_text(path, text)
             return
         if self.path is None:
             raise HumocapError("this session has no file: pass a path")
@@ -377,6 +500,128 @@ class PoseSession:
             self._autosaver.flush()
         else:
             self._save_now()
+
+    def save_as(self, path: str | os.PathLike, *, overwrite: bool = False) -> None:
+        """Write the keys to ``path`` and continue the session (and its autosave) there.
+
+        The way out of a :attr:`conflict` that keeps both files as they are.  An existing
+        ``path`` is refused unless ``overwrite``.
+        """
+        path = Path(path)
+        if path.exists() and not overwrite and path != self.path:
+            raise HumocapError(f"{path}: the file exists; choose another name or pass overwrite=True")
+        with self._write_lock:
+            with self._lock:
+                version, extra = self._version, self._unsaved_extra
+                text = keyframes.dumps(self.keys, path)
+            if overwrite or path == self.path:
+                stamp = files.atomic_write_text(path, text)
+            else:
+                stamp = files.atomic_write_text(path, text, expect=None)   # not created meanwhile
+            with self._lock:
+                self.path, self._stamp, self.conflict = path, stamp, None
+                self._saved_version = max(self._saved_version, version)
+                self._unsaved_extra -= min(extra, self._unsaved_extra)
+        if self._autosaver is not None:
+            self._autosaver.error = None
+
+    def reload(self) -> None:
+        """Replace the session's keys by the file's (one undo step: undo brings them back).
+
+        The way out of a :attr:`conflict` that takes the other editor's keys.
+        """
+        if self.path is None:
+            raise HumocapError("this session has no file to reload")
+        with self._write_lock:
+            theirs, stamp = keyframes.load_stamped(self.path)
+            with self._lock:
+                same = theirs.skeleton == self.keys.skeleton
+                self._checkpoint(("reload",), merge=False)
+                if not same:                     # poses of another skeleton: no undo across it
+                    self._undo.clear()
+                    self._redo.clear()
+                self.keys = theirs
+                self._stamp, self.conflict = stamp, None
+                self._after_file_change()
+                self._saved_version = self._version
+                self._unsaved_extra = 0
+        if self._autosaver is not None:
+            self._autosaver.error = None
+
+    def merge(self, prefer: Literal["mine", "theirs"] = "mine", *, take_theirs: Iterable[int] = (),
+              apply: bool = True) -> Merge:
+        """Merge the keys in the file (another editor's) with the session's.
+
+        Key frames only one side has are kept; on a frame both have with different
+        poses (:attr:`Merge.conflicts`) ``prefer`` decides, except for the frames in
+        ``take_theirs``, which take the file's pose.  With ``apply=False`` nothing changes
+        (a preview).  Applied, the merge is one undo step and is autosaved over the file.
+        The way out of a :attr:`conflict` that keeps the keys of both.
+
+        Raises
+        ------
+        HumocapError
+            If the file's skeleton differs, or it has keys outside this session's video.
+        """
+        if prefer not in ("mine", "theirs"):
+            raise HumocapError(f"prefer: expected 'mine' or 'theirs', got {prefer!r}")
+        if self.path is None:
+            raise HumocapError("this session has no file to merge with")
+        take = {int(f) for f in take_theirs}
+        with self._write_lock:
+            theirs, stamp = keyframes.load_stamped(self.path)
+            with self._lock:
+                mine = self.keys
+                if (theirs.skeleton.joint_names, theirs.skeleton.euler_orders) != \
+                        (mine.skeleton.joint_names, mine.skeleton.euler_orders):
+                    raise HumocapError(f"{self.path}: the file's skeleton differs from this session's: "
+                                       "its keys cannot be merged; reload it or save as another file")
+                added = tuple(f for f in theirs.frames if f not in mine)
+                conflicts = tuple(f for f in theirs.frames if f in mine and not theirs[f] == mine[f])
+                outside = [f for f in added if f >= mine.n_frames]
+                if outside:
+                    raise HumocapError(f"{self.path}: the file has keys at frames "
+                                       f"{', '.join(map(str, outside[:10]))} outside this video "
+                                       f"(frames 0 to {mine.n_frames - 1}); reload it or save as another file")
+                from_theirs = tuple(f for f in conflicts if prefer == "theirs" or f in take)
+                result = Merge(self.path, added, conflicts, from_theirs, apply)
+                if not apply:
+                    return result
+                self._checkpoint(("merge",), merge=False)
+                for f in added + from_theirs:
+                    mine.set(f, theirs[f])
+                self._stamp, self.conflict = stamp, None
+                self._after_file_change()
+        if self._autosaver is not None:
+            self._autosaver.error = None
+        return result
+
+    def _after_file_change(self) -> None:
+        self.frame = min(self.frame, self.keys.n_frames - 1)
+        self._pending_edit = False
+        self._changed()
+        self.pose = self.pose_at(self.frame)
+
+    def rescue(self) -> Path:
+        """Write the keys to a new file beside the session's file (or in the temp folder):
+        ``NAME.unsaved-YYYYmmdd-HHMMSS.humocap.json``.  Used at exit when the autosave
+        failed; written even if :func:`humocap.io.keyframes.load` would refuse it."""
+        with self._lock:
+            try:
+                text = keyframes.dumps(self.keys)
+            except HumocapError:
+                text = keyframes.dumps(self.keys, check=False)
+        base = self.path if self.path is not None else Path("keys.humocap.json")
+        stem = base.name[:-len(".humocap.json")] if base.name.endswith(".humocap.json") else base.stem
+        name = f"{stem}.unsaved-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.humocap.json"
+        errors = []
+        for folder in (base.parent, Path(tempfile.gettempdir())):
+            try:
+                files.atomic_write_text(folder / name, text, expect=None)
+                return folder / name
+            except (OSError, HumocapError) as exc:
+                errors.append(exc)
+        raise errors[-1]
 
     def save_soon(self) -> None:
         """Autosave without counting as a change of the keys (e.g. the editor's view state)."""
@@ -395,17 +640,20 @@ class PoseSession:
 
     @property
     def autosave_error(self) -> BaseException | None:
-        return None if self._autosaver is None else self._autosaver.error
+        if self._autosaver is None:
+            return self.conflict
+        return self._autosaver.error
 
     @property
     def saved_at(self) -> float | None:
         return None if self._autosaver is None else self._autosaver.saved_at
 
     def close(self) -> None:
-        """Write what is pending and stop the autosave thread."""
+        """Write what is pending and stop the autosave thread (re-raises a failed write)."""
         if self._autosaver is not None:
             try:
                 self._autosaver.flush()
             finally:
                 self._autosaver.close()
                 self._autosaver = None
+                _OPEN.discard(self)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
 import threading
 
 import numpy as np
 import pytest
 
-from humocap import HumocapError, KeyframeSet, Skeleton
+from humocap import FileFormatError, HumocapError, KeyframeSet, Skeleton
 from humocap.rotations import quat_angle
 from humocap.session import PoseSession
 
@@ -120,14 +123,14 @@ def test_edits_from_many_threads_are_all_saved(session):
 
 
 def test_a_failed_autosave_is_reported_and_retried(session, monkeypatch):
-    from humocap.io import keyframes
+    from humocap.io import files
     calls = []
 
-    def failing(path, text):
+    def failing(path, text, **kwargs):
         calls.append(path)
         raise OSError("disk full")
 
-    monkeypatch.setattr(keyframes, "atomic_write_text", failing)
+    monkeypatch.setattr(files, "atomic_write_text", failing)
     session.set_joint("vl5", [5, 0, 0], degrees=True)
     with pytest.raises(OSError, match="disk full"):
         session.flush()
@@ -139,9 +142,6 @@ def test_a_failed_autosave_is_reported_and_retried(session, monkeypatch):
 
 
 def test_pending_changes_are_written_when_the_interpreter_exits(tmp_path):
-    import subprocess
-    import sys
-    import textwrap
     path = tmp_path / "exit.humocap.json"
     code = textwrap.dedent(f"""
         import humocap
@@ -154,14 +154,14 @@ def test_pending_changes_are_written_when_the_interpreter_exits(tmp_path):
     """)
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
     assert len(KeyframeSet.load(path)) == 100
-    assert not list(tmp_path.glob("*.tmp"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["exit.humocap.json"]   # no temp or lock file
 
 
 def test_a_burst_of_edits_is_written_once_it_pauses(session, monkeypatch):
-    from humocap.io import keyframes
+    from humocap.io import files
     writes = []
-    real = keyframes.atomic_write_text
-    monkeypatch.setattr(keyframes, "atomic_write_text", lambda p, t: (writes.append(t), real(p, t)))
+    real = files.atomic_write_text
+    monkeypatch.setattr(files, "atomic_write_text", lambda p, t, **kw: (writes.append(t), real(p, t, **kw))[1])
     session.go_to(4)
     for a in range(60):                               # a drag: 60 moves in a fraction of a second
         session.set_joint("l_elbow", [-a, 0, 0], degrees=True)
@@ -169,3 +169,196 @@ def test_a_burst_of_edits_is_written_once_it_pauses(session, monkeypatch):
     assert 1 <= len(writes) <= 3
     np.testing.assert_allclose(np.degrees(on_disk(session)[4].euler[session.skeleton.index("l_elbow")]),
                                [-59, 0, 0])
+
+
+# ----------------------------------------------------------------------------- two editors
+def two_sessions(tmp_path):
+    sk = Skeleton.humanoid()
+    path = tmp_path / "shared.humocap.json"
+    KeyframeSet(sk, fps=25, n_frames=100).save(path)
+    return PoseSession.open(path), PoseSession.open(path), path
+
+
+def edit(session, frame, degrees):
+    session.go_to(frame)
+    session.set_joint("l_elbow", [degrees, 0, 0], degrees=True)
+
+
+def test_a_second_editor_is_detected_not_overwritten(tmp_path):
+    from humocap.session import WriteConflict
+    a, b, path = two_sessions(tmp_path)
+    try:
+        edit(a, 10, -30)
+        a.flush()
+        edit(b, 20, -60)                               # b's autosave would drop a's key 10
+        with pytest.raises(WriteConflict, match="changed by another editor") as info:
+            b.flush()
+        assert str(path) in str(info.value) and "NOT overwritten" in str(info.value)
+        assert b.conflict is info.value and b.autosave_error is info.value
+        assert KeyframeSet.load(path).frames == [10]   # a's file stands
+        edit(b, 30, -10)                                # later edits do not overwrite it either
+        with pytest.raises(WriteConflict):
+            b.flush()
+        assert KeyframeSet.load(path).frames == [10] and b.unsaved_changes == 2
+    finally:
+        a.close()
+        b._autosaver.close()
+
+
+def test_merge_takes_the_keys_of_both_and_lists_the_conflicts(tmp_path):
+    from humocap.session import WriteConflict
+    a, b, path = two_sessions(tmp_path)
+    elbow = a.skeleton.index("l_elbow")
+    try:
+        for f, deg in ((10, -30), (40, -40)):
+            edit(a, f, deg)
+        a.flush()
+        for f, deg in ((20, -60), (40, -80)):
+            edit(b, f, deg)
+        with pytest.raises(WriteConflict):
+            b.flush()
+        preview = b.merge(apply=False)
+        assert (preview.added, preview.conflicts, preview.applied) == ((10,), (40,), False)
+        assert b.keys.frames == [20, 40] and b.conflict is not None      # a preview changes nothing
+        done = b.merge(prefer="mine")
+        assert done.taken_from_theirs == () and b.conflict is None
+        b.flush()
+        merged = KeyframeSet.load(path)
+        assert merged.frames == [10, 20, 40]
+        assert np.degrees(merged[40].euler[elbow, 0]) == pytest.approx(-80)   # mine kept
+        assert np.degrees(merged[10].euler[elbow, 0]) == pytest.approx(-30)   # theirs added
+        b.undo()                                        # the merge is one undo step
+        assert b.keys.frames == [20, 40]
+        b.redo()
+        # a is now the one behind: it merges too, taking theirs on the conflict
+        edit(a, 40, -45)
+        with pytest.raises(WriteConflict):
+            a.flush()
+        assert a.merge(take_theirs=[40]).taken_from_theirs == (40,)
+        a.flush()
+        assert np.degrees(KeyframeSet.load(path)[40].euler[elbow, 0]) == pytest.approx(-80)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_reload_and_save_as_resolve_a_conflict(tmp_path):
+    from humocap.session import WriteConflict
+    a, b, path = two_sessions(tmp_path)
+    try:
+        edit(a, 10, -30)
+        a.flush()
+        edit(b, 20, -60)
+        with pytest.raises(WriteConflict):
+            b.flush()
+        other = tmp_path / "mine.humocap.json"
+        b.save_as(other)
+        assert b.path == other and b.conflict is None
+        assert KeyframeSet.load(other).frames == [20] and KeyframeSet.load(path).frames == [10]
+        edit(b, 25, -5)
+        b.flush()                                        # autosave goes on in the new file
+        assert KeyframeSet.load(other).frames == [20, 25] and KeyframeSet.load(path).frames == [10]
+        with pytest.raises(HumocapError, match="exists"):
+            b.save_as(path)
+        # a falls behind, reloads: a's own edit comes back with undo
+        b2 = PoseSession.open(other)
+        edit(a, 60, -20)
+        edit(b2, 70, -20)
+        b2.flush()
+        a.save_as(other, overwrite=True)                 # an explicit overwrite is allowed
+        a.close()
+        assert KeyframeSet.load(other).frames == [10, 60]
+        with pytest.raises(WriteConflict):
+            edit(b2, 71, -20)
+            b2.flush()
+        b2.reload()
+        assert b2.keys.frames == [10, 60] and b2.conflict is None
+        b2.undo()
+        assert b2.keys.frames == [20, 25, 70, 71]
+        b2.flush()
+        assert KeyframeSet.load(other).frames == [20, 25, 70, 71]
+        b2.close()
+    finally:
+        a.close()
+        b.close()
+
+
+EDITOR = textwrap.dedent("""
+    import sys
+    from humocap.session import PoseSession, WriteConflict
+    s = PoseSession.open(sys.argv[1])
+    print("opened", flush=True)
+    sys.stdin.readline()                    # the other process writes meanwhile
+    s.go_to(int(sys.argv[2]))
+    s.set_joint("l_knee", [0.5, 0, 0])
+    try:
+        s.flush()
+        print("saved", flush=True)
+    except WriteConflict as exc:
+        print("conflict", exc, flush=True)
+    s._autosaver.close()
+""")
+
+
+def test_two_processes_on_one_file_detect_each_other(tmp_path):
+    path = tmp_path / "shared.humocap.json"
+    KeyframeSet(Skeleton.humanoid(), fps=25, n_frames=100).save(path)
+    procs = [subprocess.Popen([sys.executable, "-c", EDITOR, str(path), str(frame)], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE) for frame in (10, 20)]
+    try:
+        for p in procs:
+            assert p.stdout.readline().strip() == "opened"
+        outcomes = []
+        for p in procs:                             # one after the other: the first writes
+            p.stdin.write("\n")
+            p.stdin.flush()
+            outcomes.append(p.stdout.readline().strip())
+            assert p.wait(timeout=60) == 0
+    finally:
+        for p in procs:
+            p.kill()
+    assert outcomes[0] == "saved"
+    assert outcomes[1].startswith("conflict") and str(path) in outcomes[1]
+    assert KeyframeSet.load(path).frames == [10]
+
+
+def test_orphaned_keys_are_not_autosaved_into_a_file_load_refuses(session):
+    session.go_to(90)
+    session.set_joint("l_knee", [-20, 0, 0], degrees=True)
+    session.flush()
+    session.keys.n_frames = 50                       # e.g. reopened on a shorter video
+    session.metadata_changed()
+    with pytest.raises(FileFormatError, match="outside the video") as info:
+        session.flush()
+    assert info.value.field == "keys[0].frame" and "not saved" in str(info.value)
+    assert KeyframeSet.load(session.path).frames == [90]   # the last good file stays loadable
+    session.keys.n_frames = 100
+    session.metadata_changed()
+    session.flush()
+
+
+FAILING_SCRIPT = textwrap.dedent("""
+    import os, humocap
+    from humocap.session import PoseSession
+    path = {path!r}
+    s = PoseSession(humocap.KeyframeSet(humocap.Skeleton.humanoid(), fps=25, n_frames=300), path)
+    s.set_joint("l_knee", [0.1, 0, 0])
+    s.flush()
+    os.chmod(path, 0o444)                       # from now on every autosave fails
+    for f in range(1, 41):                      # 40 edits, then the script ends without close()
+        s.go_to(f)
+        s.set_joint("l_knee", [f / 10, 0, 0])
+""")
+
+
+def test_a_failed_autosave_is_reported_loudly_at_exit(tmp_path):
+    path = tmp_path / "exit.humocap.json"
+    run = subprocess.run([sys.executable, "-c", FAILING_SCRIPT.format(path=str(path))],
+                         capture_output=True, text=True, timeout=120)
+    err = run.stderr
+    assert "AUTOSAVE FAILED" in err and "40 unsaved changes" in err and str(path) in err, err
+    assert "read-only" in err
+    rescued = [p for p in tmp_path.iterdir() if ".unsaved-" in p.name]
+    assert len(rescued) == 1 and str(rescued[0]) in err
+    assert len(KeyframeSet.load(rescued[0])) == 41
+    assert len(KeyframeSet.load(path)) == 1          # the read-only file was left as it was

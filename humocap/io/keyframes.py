@@ -110,8 +110,12 @@ def to_dict(keys: KeyframeSet) -> dict[str, Any]:
     }
 
 
-def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>") -> str:
+def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>", *,
+          check: bool = True) -> str:
     """The text of the key-frame file for ``keys``, checked as :func:`load` checks a file.
+
+    ``check=False`` skips the checks (a rescue copy of keys that cannot be saved as they
+    are, to be repaired by hand).
 
     Raises
     ------
@@ -122,8 +126,10 @@ def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>") -
     if not isinstance(keys, KeyframeSet):
         raise HumocapError(f"keys: expected a KeyframeSet, got {type(keys).__name__}")
     doc = to_dict(keys)
-    _validate(doc, _Reader(path, writing=True))
-    return _format(doc) + "\n"
+    if check:
+        _validate(doc, _Reader(path, writing=True))
+        return _format(doc) + "\n"
+    return json.dumps(doc, ensure_ascii=False, default=repr) + "\n"
 
 
 def save(keys: KeyframeSet, path: str | os.PathLike) -> FileStamp:
