@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import textwrap
@@ -217,3 +218,194 @@ def test_a_failed_save_keeps_the_previous_file(tmp_path, monkeypatch):
         make_session(n_keys=5, n_frames=10).save(path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["k.humocap.json"]   # temp file cleaned up
+
+
+# ----------------------------------------------------------------------------- save checks what load checks
+def test_save_refuses_a_file_that_load_would_refuse(tmp_path):
+    sk = Skeleton.humanoid()
+    keys = KeyframeSet(sk, 25, 200)
+    keys.set(150, Pose.rest(sk))
+    path = tmp_path / "d1.humocap.json"
+    keys.save(path)
+    before = path.read_bytes()
+    keys.n_frames = 100                               # the key at 150 is now outside the video
+    with pytest.raises(FileFormatError, match="outside the video") as info:
+        keys.save(path)
+    assert info.value.field == "keys[0].frame" and str(path) in str(info.value)
+    assert path.read_bytes() == before and len(KeyframeSet.load(path)) == 1
+
+
+@pytest.mark.parametrize("attr, value, field, words", [
+    ("fps", float("nan"), "fps", "finite"),
+    ("editor", {"frame": float("inf")}, "editor.frame", "finite"),
+    ("camera", {"size": [1280, Path("x")]}, "camera.size[1]", "JSON value"),
+])
+def test_save_names_a_field_load_would_refuse(tmp_path, attr, value, field, words):
+    keys = make_session(n_keys=3, n_frames=10)
+    setattr(keys, attr, value)
+    with pytest.raises(FileFormatError, match=words) as info:
+        kio.dumps(keys, tmp_path / "k.humocap.json")
+    assert info.value.field == field
+
+
+# ----------------------------------------------------------------------------- hostile numbers
+def test_huge_numbers_are_format_errors_naming_the_field(tmp_path, good_doc):
+    text = json.dumps(good_doc)
+    cases = [
+        (text.replace('"fps": 29.97', '"fps": 1' + "0" * 400), "fps"),
+        (text.replace('"n_frames": 50', '"n_frames": ' + "9" * 5000), "n_frames"),
+        (text.replace('"version": 1', '"version": ' + "1" * 5000), "version"),
+        (text.replace('"frame": 12', '"frame": ' + "7" * 5000), "editor.frame"),
+    ]
+    root0 = json.dumps(good_doc["keys"][0]["root_position"][0])
+    cases.append((text.replace(root0, "-" + "3" * 5000, 1), "keys[0].root_position[0]"))
+    for bad, field in cases:
+        assert bad != text
+        err = load_error(write(tmp_path, bad))
+        assert err.field == field, str(err)
+        assert "digit" in str(err) or "number" in str(err)
+
+
+def test_n_frames_beyond_the_memory_budget_is_refused(tmp_path, good_doc):
+    good_doc["n_frames"] = 10 ** 9
+    err = load_error(write(tmp_path, good_doc))
+    assert err.field == "n_frames" and "MAX_MOTION_BYTES" in str(err) and "2 GiB" in str(err)
+    limit = kio.MAX_MOTION_BYTES // (16 * 4 * 8)
+    assert f"at most {limit} frames" in str(err)
+    good_doc["n_frames"] = limit                          # the limit itself is fine
+    assert KeyframeSet.load(write(tmp_path, good_doc)).n_frames == limit
+
+
+def test_euler_angles_that_disagree_with_the_quaternion_name_file_key_and_field(tmp_path, good_doc):
+    key = good_doc["keys"][2]
+    key["euler"]["l_knee"][0] += 0.5
+    err = load_error(write(tmp_path, good_doc))
+    assert err.field == "keys[2].euler.l_knee"
+    assert f"frame {key['frame']}" in str(err) and "another rotation" in str(err)
+
+
+def test_wrong_leaves_anywhere_among_many_keys_are_named(tmp_path):
+    path = tmp_path / "k.humocap.json"
+    make_session(n_keys=300, n_frames=2000).save(path)
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    for where, value, field in [
+        (("keys", 250, "rotations", "r_wrist", 1), True, "keys[250].rotations.r_wrist[1]"),
+        (("keys", 251, "euler", "vl5", 2), None, "keys[251].euler.vl5[2]"),
+        (("keys", 252, "root_position", 1), "1.0", "keys[252].root_position[1]"),
+        (("keys", 253, "rotations", "l_hip"), [1, 0, 0, 0, 0], "keys[253].rotations.l_hip"),
+        (("keys", 254, "frame"), True, "keys[254].frame"),
+        (("keys", 255), [], "keys[255]"),
+        (("keys", 256, "frame"), 3, "keys[256].frame"),          # a second key at frame 3? see below
+    ]:
+        bad = json.loads(json.dumps(doc))
+        if field == "keys[256].frame":
+            bad["keys"][256]["frame"] = bad["keys"][10]["frame"]
+        else:
+            mutate(bad, where, value)
+        err = load_error(write(tmp_path, bad))
+        assert err.field == field, str(err)
+
+
+def test_ten_thousand_keys_load_without_hanging(tmp_path):
+    """A hang guard (the timing is benchmarks/bench_kill.py's): the per-key checks are bulk."""
+    sk = Skeleton.humanoid()
+    rng = np.random.default_rng(7)
+    keys = KeyframeSet(sk, 30, 10_000)
+    for f in range(10_000):
+        keys.set(f, Pose(rng.normal(size=3), Pose.rest(sk).rotations))
+    path = tmp_path / "many.humocap.json"
+    keys.save(path)
+    t = time.perf_counter()
+    back = KeyframeSet.load(path)
+    assert time.perf_counter() - t < 20
+    assert back.frames == keys.frames and back[9_999] == keys[9_999]
+
+
+# ----------------------------------------------------------------------------- the atomic writer
+def dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_temp_files_of_a_killed_writer_are_removed_on_the_next_open(tmp_path):
+    path = tmp_path / "k.humocap.json"
+    make_session(n_keys=3, n_frames=10).save(path)
+    dead = tmp_path / f".k.humocap.json.humocap-tmp-{dead_pid()}-0a1b2c3d.tmp"
+    live = tmp_path / f".k.humocap.json.humocap-tmp-{os.getpid()}-0a1b2c3d.tmp"   # a write in flight
+    legacy = tmp_path / ".k.humocap.json.ab_cd123.tmp"                          # humocap 0.1's names
+    other = tmp_path / ".other.json.humocap-tmp-1-00.tmp"                       # another file's
+    for p in (dead, live, legacy, other):
+        p.write_text("{")
+    old = time.time() - 2 * 3600
+    os.utime(legacy, (old, old))
+    KeyframeSet.load(path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([path.name, live.name, other.name])
+
+
+def test_a_read_only_key_file_is_not_replaced(tmp_path):
+    path = tmp_path / "k.humocap.json"
+    make_session(n_keys=3, n_frames=10).save(path)
+    before = path.read_bytes()
+    path.chmod(0o444)
+    with pytest.raises(PermissionError, match="read-only") as info:
+        make_session(n_keys=5, n_frames=10).save(path)
+    assert info.value.filename == str(path)
+    assert path.read_bytes() == before and stat.S_IMODE(path.stat().st_mode) == 0o444
+    assert [p.name for p in tmp_path.iterdir()] == ["k.humocap.json"]
+
+
+def test_a_symlink_is_written_through_to_its_target(tmp_path):
+    target = tmp_path / "real" / "k.humocap.json"
+    target.parent.mkdir()
+    make_session(n_keys=3, n_frames=10).save(target)
+    target.chmod(0o600)
+    link = tmp_path / "link.humocap.json"
+    link.symlink_to(target)
+    new = make_session(n_keys=5, n_frames=10, seed=3)
+    new.save(link)
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert KeyframeSet.load(target).frames == new.frames and stat.S_IMODE(target.stat().st_mode) == 0o600
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.humocap.json", "real"]
+    assert [p.name for p in target.parent.iterdir()] == ["k.humocap.json"]
+
+
+@pytest.mark.parametrize("fail", ["fsync", "replace"])
+def test_write_errors_name_the_destination_not_the_temp_file(tmp_path, monkeypatch, fail):
+    import errno
+
+    from humocap.io import files
+    path = tmp_path / "k.humocap.json"
+    make_session(n_keys=3, n_frames=10).save(path)
+
+    def disk_full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def cross_device(src, dst):
+        raise OSError(errno.EXDEV, "Invalid cross-device link", src)
+
+    if fail == "fsync":
+        monkeypatch.setattr(files.os, "fsync", disk_full)
+    else:
+        monkeypatch.setattr(files.os, "replace", cross_device)
+    with pytest.raises(OSError) as info:
+        make_session(n_keys=5, n_frames=10).save(path)
+    assert info.value.filename == str(path) and "humocap-tmp" not in str(info.value)
+    assert info.value.errno == (errno.ENOSPC if fail == "fsync" else errno.EXDEV)
+    assert [p.name for p in tmp_path.iterdir()] == ["k.humocap.json"]
+
+
+def test_a_stamped_write_refuses_a_changed_file(tmp_path):
+    from humocap.io import files
+    path = tmp_path / "k.json"
+    stamp = files.atomic_write_text(path, "one\n")
+    assert stamp == files.FileStamp.of(path)
+    assert files.atomic_write_text(path, "two\n", expect=stamp).size == 4
+    with pytest.raises(files.WriteConflict, match="NOT overwritten"):
+        files.atomic_write_text(path, "three\n", expect=stamp)
+    with pytest.raises(files.WriteConflict, match="created by another"):
+        files.atomic_write_text(path, "four\n", expect=None)
+    assert path.read_text() == "two\n"
+    os.utime(path, ns=(1, 1))                          # touched, same bytes: not a conflict
+    files.atomic_write_text(path, "five\n", expect=files.FileStamp.of_bytes(b"two\n", 0))
+    assert path.read_text() == "five\n" and [p.name for p in tmp_path.iterdir()] == ["k.json"]
