@@ -3,13 +3,12 @@
 Every kill must leave the file old or new (it parses and equals one of the states the
 writer writes), no temporary or lock file may outlive the next open, and a second editor
 that had the file open before the writer started must be told of the writer's change
-every time (and only then).  With ``HUMOCAP_KILL_RESULTS`` set (to ``1`` or a file), the
-counts are written to the section ``## Key files: kill test`` of ``benchmarks/RESULTS.md``.
+every time (and only then).  ``benchmarks/bench_kill.py`` runs the same campaign and
+records its counts in ``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import subprocess
@@ -18,7 +17,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from humocap import KeyframeSet, Pose, Skeleton
 from humocap.session import PoseSession, WriteConflict
@@ -76,22 +74,24 @@ def leftovers(folder: Path, name: str) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name != name)
 
 
-def test_200_kills_during_save_and_autosave(tmp_path):
-    folder = tmp_path / "keys"
+def run_kill_campaign(work: Path, kills: int = KILLS, seed: int = 7) -> tuple[dict, float]:
+    """Kill ``kills`` writers of a key file in ``work`` (see the module docstring); the counts
+    and the wall time.  benchmarks/bench_kill.py runs it too and records the counts."""
+    folder = work / "keys"
     folder.mkdir()
     path = folder / "k.humocap.json"
-    ref = tmp_path / "ref.humocap.json"
+    ref = work / "ref.humocap.json"
     baseline().save(ref)
-    valid = candidates(tmp_path, ref)
+    valid = candidates(work, ref)
     assert len(valid) == 3
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     counts = dict(kills=0, torn=0, temps_seen_after_kill=0, temps_left_after_open=0, changed=0,
                   detected=0, missed=0, false_alarms=0)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     zygote = Zygote(env)
     started = time.monotonic()
     try:
-        for i in range(KILLS):
+        for i in range(kills):
             mode = "autosave" if i % 2 == 0 else "save"
             path.write_bytes(ref.read_bytes())
             before = path.read_bytes()
@@ -102,8 +102,7 @@ def test_200_kills_during_save_and_autosave(tmp_path):
             os.kill(pid, signal.SIGKILL)
             assert zygote.ask(f"reap {pid}").startswith(f"reaped {pid}")
             counts["kills"] += 1
-            stray = leftovers(folder, path.name)
-            counts["temps_seen_after_kill"] += len(stray)
+            counts["temps_seen_after_kill"] += len(leftovers(folder, path.name))
             # the next open: the file is whole, old or new, and nothing else is left
             try:
                 KeyframeSet.load(path)
@@ -131,52 +130,14 @@ def test_200_kills_during_save_and_autosave(tmp_path):
                 pass
     finally:
         zygote.close()
-    seconds = time.monotonic() - started
-    _publish(counts, seconds)
+    return counts, time.monotonic() - started
+
+
+def test_200_kills_during_save_and_autosave(tmp_path):
+    counts, _ = run_kill_campaign(tmp_path)
     assert counts["kills"] == KILLS
     assert counts["torn"] == 0, counts
     assert counts["temps_left_after_open"] == 0, counts
     assert counts["missed"] == 0 and counts["false_alarms"] == 0, counts
     assert counts["changed"] >= KILLS // 2, counts            # most kills came after a write
     assert counts["temps_seen_after_kill"] >= 5, counts       # and some landed inside one
-
-
-def _publish(counts: dict, seconds: float) -> None:
-    where = os.environ.get("HUMOCAP_KILL_RESULTS")
-    if not where:
-        return
-    bench = HERE.parent / "benchmarks"
-    spec = importlib.util.spec_from_file_location("humocap_benchmark_results", bench / "results.py")
-    results = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(results)
-    target = bench / "RESULTS.md" if where == "1" else Path(where)
-    body = [
-        f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `HUMOCAP_KILL_RESULTS=1 pytest "
-        "tests/test_kill.py` (CI runs the same test without writing this section).",
-        "",
-        f"Machine: {results.machine_info('numpy ' + np.__version__)}.",
-        "",
-        f"Workload: a 10-key file (400 frames, 16 joints); {KILLS} writers forked from one process "
-        "that imported humocap, each a `PoseSession` that edits a key and writes in a loop (every "
-        "second writer by its autosave thread, the others by `save()`), SIGKILLed after a random "
-        "0-60 ms; a second `PoseSession`, open on the file since before the writer started, then "
-        "edits and saves.",
-        "",
-        "| count | value |",
-        "|---|---:|",
-        f"| kills | {counts['kills']} |",
-        f"| torn files (not parseable, or neither the old nor a new state) | {counts['torn']} |",
-        f"| temp/lock files present right after a kill (the kill landed inside a write) | "
-        f"{counts['temps_seen_after_kill']} |",
-        f"| temp/lock files left after the next open | {counts['temps_left_after_open']} |",
-        f"| kills after the writer had changed the file | {counts['changed']} |",
-        f"| second editor: conflicts detected / missed / false alarms | {counts['detected']} / "
-        f"{counts['missed']} / {counts['false_alarms']} |",
-        f"| wall time | {seconds:.1f} s |",
-    ]
-    failed = [k for k in ("torn", "temps_left_after_open", "missed", "false_alarms") if counts[k]]
-    results.publish("## Key files: kill test", body, failed, write=True, path=target)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(pytest.main([__file__, "-q"]))
