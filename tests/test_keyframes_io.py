@@ -284,7 +284,9 @@ def test_euler_angles_that_disagree_with_the_quaternion_name_file_key_and_field(
     assert f"frame {key['frame']}" in str(err) and "another rotation" in str(err)
 
 
-def test_wrong_leaves_anywhere_among_many_keys_are_named(tmp_path):
+@pytest.mark.parametrize("chunk", [64, 4096])
+def test_wrong_leaves_anywhere_among_many_keys_are_named(tmp_path, monkeypatch, chunk):
+    monkeypatch.setattr(kio, "_CHUNK", chunk)          # keys are parsed a chunk at a time
     path = tmp_path / "k.humocap.json"
     make_session(n_keys=300, n_frames=2000).save(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
@@ -304,6 +306,22 @@ def test_wrong_leaves_anywhere_among_many_keys_are_named(tmp_path):
             mutate(bad, where, value)
         err = load_error(write(tmp_path, bad))
         assert err.field == field, str(err)
+
+
+def test_any_member_order_and_layout_loads_the_same(tmp_path, monkeypatch):
+    monkeypatch.setattr(kio, "_CHUNK", 16)
+    path = tmp_path / "k.humocap.json"
+    keys = make_session(n_keys=100, n_frames=500)
+    keys.save(path)
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    reordered = {"keys": doc["keys"], **{k: v for k, v in doc.items() if k != "keys"}}
+    for text in (json.dumps(reordered), json.dumps(doc, indent=3), json.dumps(doc, separators=(",", ":"))):
+        back = KeyframeSet.load(write(tmp_path, text))
+        assert back.frames == keys.frames and all(back[f] == keys[f] for f in keys.frames)
+    doc["keys"] = []
+    assert len(KeyframeSet.load(write(tmp_path, doc))) == 0
+    err = load_error(write(tmp_path, path.read_text(encoding="utf-8") + "{}"))
+    assert "not valid JSON: Extra data" in str(err)
 
 
 def test_ten_thousand_keys_load_without_hanging(tmp_path):

@@ -47,6 +47,7 @@ import itertools
 import json
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -325,8 +326,9 @@ class _Document(NamedTuple):
     keys: _Keys
 
 
-def _validate(doc: Any, r: _Reader) -> _Document:
-    """Every check of a parsed document (loading a file and, before writing, saving one)."""
+def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
+    """Every check of a parsed document (loading a file and, before writing, saving one).
+    ``keys``: the document's keys already as arrays (:func:`_stream`), else ``doc["keys"]``."""
     if not isinstance(doc, dict):
         raise r.fail("", f"expected a JSON object at the top, got {_kind(doc)}")
     fmt = doc.get("format")
@@ -363,41 +365,64 @@ def _validate(doc: Any, r: _Reader) -> _Document:
                      f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
                      f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 3:g} GiB, at most {limit} frames "
                      "for this skeleton")
-    keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
+    if keys is None:
+        keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
+    else:
+        keys = _check_keys(r, keys, skeleton, n_frames)
     return _Document(fps, n_frames, video, camera, notes, editor, skeleton, keys)
 
 
 def _keys(r: _Reader, entries: list, skeleton: Skeleton, n_frames: int) -> _Keys:
-    """The keys, checked in bulk: one pass of dict look-ups, then numpy over all keys.
-    Anything irregular is handed to :func:`_key_errors`, which names the field."""
-    names = skeleton.joint_names
+    """The keys, checked in bulk (see :func:`_key_arrays` and :func:`_check_keys`)."""
+    return _check_keys(r, _key_arrays(r, entries, skeleton.joint_names), skeleton, n_frames)
+
+
+def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int = 0) -> _Keys:
+    """Key entries ``keys[offset:offset + len(entries)]`` as arrays, every value's type and
+    shape checked: one pass of dict look-ups, then numpy.  Anything irregular is handed
+    to :func:`_key_errors`, which names the field."""
     name_set = set(names)
     n, nj = len(entries), len(names)
     frames = np.empty(n, dtype=np.int64)
     roots, quat_rows, euler_rows, entered = [], [], [], []
     for k, entry in enumerate(entries):
         if type(entry) is not dict:
-            _key_errors(r, entries, names, start=k)
+            _key_errors(r, entries, names, k, offset)
         frame, root, rot = entry.get("frame"), entry.get("root_position"), entry.get("rotations")
         if type(frame) is not int or type(rot) is not dict or rot.keys() != name_set:
-            _key_errors(r, entries, names, start=k)
+            _key_errors(r, entries, names, k, offset)
         frames[k] = frame
         roots.append(root)
         quat_rows.extend(map(rot.__getitem__, names))
         eul = entry.get("euler")
         if eul is not None:
             if type(eul) is not dict or eul.keys() != name_set:
-                _key_errors(r, entries, names, start=k)
+                _key_errors(r, entries, names, k, offset)
             euler_rows.extend(map(eul.__getitem__, names))
-            entered.append(k)
+            entered.append(offset + k)
     roots_a = _numbers(roots, 3)
     quats = _numbers(quat_rows, 4)
     euler = _numbers(euler_rows, 3)
     if roots_a is None or quats is None or euler is None:
-        _key_errors(r, entries, names, start=0)
-    quats = quats.reshape(n, nj, 4)
-    euler = euler.reshape(len(entered), nj, 3)
-    entered_a = np.array(entered, dtype=np.int64)
+        _key_errors(r, entries, names, 0, offset)
+    return _Keys(frames, roots_a, quats.reshape(n, nj, 4), euler.reshape(len(entered), nj, 3),
+                 np.array(entered, dtype=np.int64))
+
+
+def _joined(parts: list[_Keys], nj: int) -> _Keys:
+    if len(parts) == 1:
+        return parts[0]
+    if not parts:
+        return _Keys(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nj, 4)), np.zeros((0, nj, 3)),
+                     np.zeros(0, np.int64))
+    return _Keys(*(np.concatenate(arrays) for arrays in zip(*parts)))
+
+
+def _check_keys(r: _Reader, keys: _Keys, skeleton: Skeleton, n_frames: int) -> _Keys:
+    """The checks across keys, vectorised: frames inside the video and unique, unit
+    quaternions, entered Euler angles that describe the quaternions."""
+    names = skeleton.joint_names
+    frames, _, quats, euler, entered_a = keys
 
     outside = np.flatnonzero((frames < 0) | (frames >= n_frames))
     if outside.size:
@@ -424,7 +449,7 @@ def _keys(r: _Reader, entries: list, skeleton: Skeleton, n_frames: int) -> _Keys
                          f"key at frame {frames[k]}: the Euler angles of {names[j]} describe another "
                          f"rotation than keys[{k}].rotations.{names[j]} ({np.degrees(off[e, j]):.3g}° "
                          f"apart; they must agree within {_EULER_TOL:g} rad)")
-    return _Keys(frames, roots_a, quats, euler, entered_a)
+    return keys
 
 
 def _numbers(rows: list, width: int) -> np.ndarray | None:
@@ -439,11 +464,12 @@ def _numbers(rows: list, width: int) -> np.ndarray | None:
     return a if np.isfinite(a).all() else None
 
 
-def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int) -> None:
-    """Raise the error of the first irregular key from ``start`` on, naming its field."""
+def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int, offset: int) -> None:
+    """Raise the error of the first irregular key from ``start`` on, naming its field
+    (``entries[k]`` is ``keys[offset + k]``)."""
     for k in range(start, len(entries)):
         entry = entries[k]
-        w = f"keys[{k}]"
+        w = f"keys[{offset + k}]"
         frame = r.get(entry, "frame", w)
         r.whole(frame, f"{w}.frame", "a whole frame index")
         r.vector(r.get(entry, "root_position", w), 3, f"{w}.root_position")
@@ -487,6 +513,77 @@ def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> Key
     return _build(_validate(doc, r), r)
 
 
+_WS = re.compile(r"[ \t\n\r]*")
+_CHUNK = 2048                 # keys parsed to Python objects at a time while streaming
+
+
+def _stream(text: str, r: _Reader) -> tuple[dict, _Keys] | None:
+    """The document without its keys, and the keys as arrays, parsed a chunk of keys at a
+    time so that the Python objects of only one chunk exist at once (memory: the arrays,
+    not a tree of 10⁸ floats).  For the layout humocap writes (the skeleton before the
+    keys); None for anything else or anything wrong, which :func:`loads` then parses
+    whole and reports exactly as ``json`` and :func:`_validate` do."""
+    scan = json.JSONDecoder(parse_int=_parse_int).scan_once
+    ws = _WS.match
+    try:
+        i = ws(text, 0).end()
+        if text[i] != "{":
+            return None
+        doc: dict[str, Any] = {}
+        keys = None
+        i = ws(text, i + 1).end()
+        while True:
+            if text[i] != '"':
+                return None
+            name, i = scan(text, i)
+            i = ws(text, i).end()
+            if text[i] != ":" or name in doc:
+                return None
+            i = ws(text, i + 1).end()
+            if name == "keys":
+                if "skeleton" not in doc or text[i] != "[":
+                    return None
+                keys, i = _stream_keys(text, i, scan, r, _skeleton(r, doc["skeleton"]).joint_names)
+                doc[name] = None
+            else:
+                doc[name], i = scan(text, i)
+            i = ws(text, i).end()
+            if text[i] == ",":
+                i = ws(text, i + 1).end()
+                continue
+            if text[i] != "}" or ws(text, i + 1).end() != len(text) or keys is None:
+                return None
+            del doc["keys"]
+            return doc, keys
+    except (StopIteration, IndexError, ValueError, RecursionError):   # JSONDecodeError, FileFormatError
+        return None
+
+
+def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int]:
+    ws = _WS.match
+    parts, chunk, done = [], [], 0
+    i = ws(text, i + 1).end()
+    if text[i] == "]":
+        return _joined([], len(names)), i + 1
+    while True:
+        value, i = scan(text, i)
+        chunk.append(value)
+        if len(chunk) == _CHUNK:
+            parts.append(_key_arrays(r, chunk, names, done))
+            done += len(chunk)
+            chunk = []
+        i = ws(text, i).end()
+        if text[i] == ",":
+            i = ws(text, i + 1).end()
+        elif text[i] == "]":
+            break
+        else:
+            raise ValueError("expected , or ]")
+    if chunk:
+        parts.append(_key_arrays(r, chunk, names, done))
+    return _joined(parts, len(names)), i + 1
+
+
 def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
     """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
     if isinstance(text, bytes):
@@ -498,6 +595,10 @@ def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -
             raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
     if not text.strip():
         raise FileFormatError(path, "the file is empty")
+    r = _Reader(path)
+    streamed = _stream(text, r)
+    if streamed is not None:
+        return _build(_validate(streamed[0], r, streamed[1]), r)
     try:
         doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
