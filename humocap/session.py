@@ -466,8 +466,8 @@ class PoseSession:
     def _save_now(self) -> None:
         with self._write_lock:
             with self._lock:                    # a consistent snapshot; the write is outside
-                if self.conflict is not None:
-                    raise self.conflict         # never overwrite the other editor's file
+                if self.conflict is not None:     # never overwrite the other editor's file
+                    raise self.conflict.with_traceback(None)
                 path, expect = self.path, self._stamp
                 version, extra = self._version, self._unsaved_extra
                 text = keyframes.dumps(self.keys, path)

@@ -202,7 +202,8 @@ def test_a_second_editor_is_detected_not_overwritten(tmp_path):
         assert KeyframeSet.load(path).frames == [10] and b.unsaved_changes == 2
     finally:
         a.close()
-        b._autosaver.close()
+        with pytest.raises(WriteConflict):             # closing says so too
+            b.close()
 
 
 def test_merge_takes_the_keys_of_both_and_lists_the_conflicts(tmp_path):
@@ -296,7 +297,10 @@ EDITOR = textwrap.dedent("""
         print("saved", flush=True)
     except WriteConflict as exc:
         print("conflict", exc, flush=True)
-    s._autosaver.close()
+        try:
+            s.close()
+        except WriteConflict:
+            pass
 """)
 
 
