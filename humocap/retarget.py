@@ -111,7 +111,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import HumocapError
-from .motion import KeyframeSet, Motion, Pose
+from .motion import KeyframeSet, Motion
 from .rotations import make_continuous, quat_from_matrix
 from .skeleton import HUMANOID_JOINTS, Skeleton, forward_kinematics
 
@@ -550,9 +550,13 @@ def retarget(motion: Motion, target_skeleton: Skeleton | None = None,
     Examples
     --------
     >>> from humocap.io import bvh
-    >>> skeleton, motion = bvh.load("walk.bvh")                   # doctest: +SKIP
-    >>> on_humanoid = retarget(motion)                            # doctest: +SKIP
-    >>> keys = keys_from_motion(on_humanoid, every=18)            # doctest: +SKIP
+    >>> skeleton, motion = bvh.load("walk.bvh")
+    >>> on_humanoid = retarget(motion)
+    >>> len(on_humanoid.skeleton), len(on_humanoid)
+    (16, 994)
+    >>> keys = keys_from_motion(on_humanoid, every=18)
+    >>> len(keys), keys.frames[:3]
+    (57, [0, 18, 36])
     """
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion, got {type(motion).__name__}")
@@ -652,7 +656,4 @@ def keys_from_motion(motion: Motion, every: int = 18, *, first: int = 0) -> Keyf
     if motion.offsets is not None and np.any(motion.offsets[:, 1:] != motion.skeleton.offsets[1:]):
         raise HumocapError("motion: some joints translate (motion.offsets), which key frames "
                            "cannot hold; retarget it onto the humanoid first")
-    keys = KeyframeSet(motion.skeleton, motion.fps, n)
-    for f in sorted({*range(int(first), n, int(every)), n - 1}):
-        keys.set(f, Pose(motion.root_positions[f], motion.rotations[f]))
-    return keys
+    return KeyframeSet.from_motion(motion, np.array(sorted({*range(int(first), n, int(every)), n - 1})))
