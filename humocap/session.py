@@ -51,7 +51,7 @@ from .errors import HumocapError
 from .interpolation import METHODS, Method
 from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
-from .motion import KeyframeSet, Motion, Pose
+from .motion import KeyframeSet, KeySnapshot, Motion, Pose
 
 __all__ = ["PoseSession", "Merge", "WriteConflict"]
 
@@ -235,8 +235,8 @@ class PoseSession:
         self._saved_version = 0                # the version the file holds
         self._unsaved_extra = 0                # metadata changes since the last write
         self._motion_cache: dict[str, tuple[tuple[int, int], Motion]] = {}
-        self._undo: list[tuple[object, int, Hashable]] = []
-        self._redo: list[tuple[object, int]] = []
+        self._undo: list[tuple[KeySnapshot, int, Hashable]] = []
+        self._redo: list[tuple[KeySnapshot, int]] = []
         self._pending_edit = False
         self.conflict: WriteConflict | None = None
         if self.path is None:
@@ -394,16 +394,10 @@ class PoseSession:
         self._changed()
 
     # ------------------------------------------------------------------ undo
-    def _snapshot(self) -> object:
-        return dict(self.keys._keys)
-
-    def _put(self, snapshot: object) -> None:
-        self.keys._keys = dict(snapshot)  # type: ignore[call-overload]
-
     def _checkpoint(self, group: Hashable, merge: bool) -> None:
         if merge and self._undo and self._undo[-1][2] == group:
             return                              # same control, same frame: one step
-        self._undo.append((self._snapshot(), self.frame, group if merge else None))
+        self._undo.append((self.keys.snapshot(), self.frame, group if merge else None))
         del self._undo[:-200]                   # bounded history
         self._redo.clear()
 
@@ -425,7 +419,7 @@ class PoseSession:
             if not self._undo:
                 raise HumocapError("nothing to undo")
             keys, frame, _ = self._undo.pop()
-            self._redo.append((self._snapshot(), self.frame))
+            self._redo.append((self.keys.snapshot(), self.frame))
             self._restore(keys, frame)
 
     def redo(self) -> None:
@@ -433,11 +427,11 @@ class PoseSession:
             if not self._redo:
                 raise HumocapError("nothing to redo")
             keys, frame = self._redo.pop()
-            self._undo.append((self._snapshot(), self.frame, None))
+            self._undo.append((self.keys.snapshot(), self.frame, None))
             self._restore(keys, frame)
 
-    def _restore(self, keys: object, frame: int) -> None:
-        self._put(keys)
+    def _restore(self, keys: KeySnapshot, frame: int) -> None:
+        self.keys.restore(keys)
         self.frame = frame
         self._pending_edit = False
         self._changed()
@@ -588,8 +582,11 @@ class PoseSession:
                 if not apply:
                     return result
                 self._checkpoint(("merge",), merge=False)
-                for f in added + from_theirs:
-                    mine.set(f, theirs[f])
+                try:
+                    mine.update({f: theirs[f] for f in added + from_theirs})   # all or none
+                except BaseException:
+                    self._undo.pop()
+                    raise
                 self._stamp, self.conflict = stamp, None
                 self._after_file_change()
         if self._autosaver is not None:

@@ -221,17 +221,22 @@ def test_a_failed_save_keeps_the_previous_file(tmp_path, monkeypatch):
 
 
 # ----------------------------------------------------------------------------- save checks what load checks
-def test_save_refuses_a_file_that_load_would_refuse(tmp_path):
+@pytest.mark.parametrize("attr, value, field, words", [
+    ("fps", -25.0, "fps", "positive frame rate"),
+    ("notes", 5, "notes", "expected a string"),
+    ("editor", {"frame": 10 ** 30}, "editor.frame", "at most 18 digits"),
+])
+def test_save_refuses_a_file_that_load_would_refuse(tmp_path, attr, value, field, words):
     sk = Skeleton.humanoid()
     keys = KeyframeSet(sk, 25, 200)
     keys.set(150, Pose.rest(sk))
     path = tmp_path / "d1.humocap.json"
     keys.save(path)
     before = path.read_bytes()
-    keys.n_frames = 100                               # the key at 150 is now outside the video
-    with pytest.raises(FileFormatError, match="outside the video") as info:
+    setattr(keys, attr, value)                        # a state the file format cannot hold
+    with pytest.raises(FileFormatError, match=words) as info:
         keys.save(path)
-    assert info.value.field == "keys[0].frame" and str(path) in str(info.value)
+    assert info.value.field == field and str(path) in str(info.value) and "not saved" in str(info.value)
     assert path.read_bytes() == before and len(KeyframeSet.load(path)) == 1
 
 
@@ -267,11 +272,12 @@ def test_huge_numbers_are_format_errors_naming_the_field(tmp_path, good_doc):
 
 
 def test_n_frames_beyond_the_memory_budget_is_refused(tmp_path, good_doc):
+    from humocap.motion import MAX_FRAMES
     good_doc["n_frames"] = 10 ** 9
     err = load_error(write(tmp_path, good_doc))
-    assert err.field == "n_frames" and "MAX_MOTION_BYTES" in str(err) and "2 GiB" in str(err)
-    limit = kio.MAX_MOTION_BYTES // (16 * 4 * 8)
-    assert f"at most {limit} frames" in str(err)
+    limit = min(kio.MAX_MOTION_BYTES // (16 * 4 * 8), MAX_FRAMES)    # 2 GiB of (F, 16, 4) float64
+    assert err.field == "n_frames" and f"at most {limit} frames" in str(err) and "477 GiB" in str(err)
+    assert ("MAX_MOTION_BYTES = 2 GiB" if limit < MAX_FRAMES else "MAX_FRAMES") in str(err)
     good_doc["n_frames"] = limit                          # the limit itself is fine
     assert KeyframeSet.load(write(tmp_path, good_doc)).n_frames == limit
 

@@ -326,19 +326,21 @@ def test_two_processes_on_one_file_detect_each_other(tmp_path):
     assert KeyframeSet.load(path).frames == [10]
 
 
-def test_orphaned_keys_are_not_autosaved_into_a_file_load_refuses(session):
+def test_a_state_load_would_refuse_is_not_autosaved(session):
     session.go_to(90)
     session.set_joint("l_knee", [-20, 0, 0], degrees=True)
     session.flush()
-    session.keys.n_frames = 50                       # e.g. reopened on a shorter video
+    session.keys.notes = 5                            # not text: the file could not be loaded
     session.metadata_changed()
-    with pytest.raises(FileFormatError, match="outside the video") as info:
+    with pytest.raises(FileFormatError, match="expected a string") as info:
         session.flush()
-    assert info.value.field == "keys[0].frame" and "not saved" in str(info.value)
+    assert info.value.field == "notes" and "not saved" in str(info.value)
+    assert str(session.autosave_error) == str(info.value) and session.unsaved_changes == 1
     assert KeyframeSet.load(session.path).frames == [90]   # the last good file stays loadable
-    session.keys.n_frames = 100
+    session.keys.notes = "fixed"
     session.metadata_changed()
     session.flush()
+    assert KeyframeSet.load(session.path).notes == "fixed" and session.unsaved_changes == 0
 
 
 FAILING_SCRIPT = textwrap.dedent("""

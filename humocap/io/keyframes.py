@@ -17,7 +17,8 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
       "skeleton": {"symmetric": true, "joints": [
           {"name": "HumanoidRoot", "parent": null, "offset": [x, y, z],
            "euler_order": "XYZ", "limits_deg": [[lo, hi] × 3],   # null = unlimited
-           "segment": {"name": "", "start": [..], "end": [..], "radius": r}}, …]},
+           "segment": {"name": "", "start": [..], "end": [..], "radius": r}}, …],
+          "sites": [{"name": "head_top", "joint": "skullbase", "offset": [x, y, z]}, …]},  # optional
       "keys": [
           {"frame": 0, "root_position": [x, y, z],
            "rotations": {"HumanoidRoot": [w, x, y, z], …},       # every joint
@@ -54,7 +55,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import FileFormatError, HumocapError
-from ..motion import KeyframeSet, Pose
+from ..motion import MAX_FRAMES, KeyframeSet, Pose
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
 from .files import FileStamp, atomic_write_text, read_stamped
@@ -83,8 +84,9 @@ _CONVENTIONS = {
 
 
 def max_frames(n_joints: int) -> int:
-    """The most frames a motion of ``n_joints`` joints may have (:data:`MAX_MOTION_BYTES`)."""
-    return MAX_MOTION_BYTES // (max(int(n_joints), 1) * 4 * 8)
+    """The most frames a key file for ``n_joints`` joints may have: what fits
+    :data:`MAX_MOTION_BYTES`, and at most :data:`humocap.motion.MAX_FRAMES`."""
+    return min(MAX_MOTION_BYTES // (max(int(n_joints), 1) * 4 * 8), MAX_FRAMES)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -162,7 +164,12 @@ class _Digits(str):
 
 
 def _parse_int(text: str) -> int | _Digits:
-    return int(text) if len(text) <= _MAX_INT_DIGITS else _Digits(text)
+    return int(text) if len(text.lstrip("-")) <= _MAX_INT_DIGITS else _Digits(text)
+
+
+def _huge(v: Any) -> bool:
+    """A whole number a key file cannot hold: more than 18 digits (read, or about to be written)."""
+    return isinstance(v, _Digits) or (type(v) is int and abs(v) >= 10 ** _MAX_INT_DIGITS)
 
 
 class _Reader:
@@ -187,14 +194,14 @@ class _Reader:
         return obj[key]
 
     def number(self, v: Any, field: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or isinstance(v, _Digits):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or _huge(v):
             raise self.fail(field, f"expected a number, got {_kind(v)}")
         if not math.isfinite(v):
             raise self.fail(field, f"expected a finite number, got {v}")
         return float(v)
 
     def whole(self, v: Any, field: str, what: str) -> int:
-        if isinstance(v, bool) or type(v) is not int:
+        if isinstance(v, bool) or type(v) is not int or _huge(v):
             raise self.fail(field, f"expected {what}, got {_kind(v)}")
         return v
 
@@ -219,7 +226,7 @@ class _Reader:
         stack = [(v, field)]
         while stack:
             value, where = stack.pop()
-            if isinstance(value, _Digits):
+            if _huge(value):
                 raise self.fail(where, f"expected a number of at most {_MAX_INT_DIGITS} digits, "
                                 f"got {_kind(value)}")
             if isinstance(value, float) and not math.isfinite(value):
@@ -238,8 +245,9 @@ class _Reader:
 def _kind(v: Any) -> str:
     if v is None:
         return "null"
-    if isinstance(v, _Digits):
-        return f"a {len(v.lstrip('-'))}-digit whole number"
+    if _huge(v):
+        digits = len(v.lstrip("-")) if isinstance(v, _Digits) else int(math.log10(abs(v))) + 1
+        return f"a {digits}-digit whole number"
     return {bool: "true/false", str: "a string", list: "a list", dict: "an object",
             int: "a number", float: "a number"}.get(type(v), type(v).__name__)
 
@@ -297,10 +305,23 @@ def _skeleton(r: _Reader, d: Any) -> Skeleton:
     sym = r.get(d, "symmetric", "skeleton")
     if not isinstance(sym, bool):
         raise r.fail("skeleton.symmetric", f"expected true or false, got {_kind(sym)}")
+    site_names, site_joints, site_offsets = [], [], []
+    for i, site in enumerate(r.listof(r.get(d, "sites", "skeleton", optional=True) or [], "skeleton.sites")):
+        w = f"skeleton.sites[{i}]"
+        name = r.string(r.get(site, "name", w), f"{w}.name")
+        if name in names or name in site_names:
+            raise r.fail(f"{w}.name", f"site name {name!r} is not unique among the joints and sites")
+        joint = r.string(r.get(site, "joint", w), f"{w}.joint")
+        if joint not in names:
+            raise r.fail(f"{w}.joint", f"{joint!r} is not a joint of the skeleton")
+        site_names.append(name)
+        site_joints.append(names.index(joint))
+        site_offsets.append(r.vector(r.get(site, "offset", w), 3, f"{w}.offset"))
     try:
         return Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(orders),
                         np.array(limits), tuple(seg_names), np.array(starts), np.array(ends),
-                        np.array(radii), sym)
+                        np.array(radii), sym, tuple(site_names), np.array(site_joints, dtype=np.intp),
+                        np.array(site_offsets).reshape(-1, 3))
     except HumocapError as exc:
         raise r.fail("skeleton", str(exc)) from None
 
@@ -345,9 +366,9 @@ def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
     if fps <= 0:
         raise r.fail("fps", f"expected a positive frame rate, got {fps}")
     n_frames = r.get(doc, "n_frames", "")
-    if isinstance(n_frames, bool) or type(n_frames) is not int or n_frames < 1:
+    if isinstance(n_frames, bool) or type(n_frames) is not int or _huge(n_frames) or n_frames < 1:
         raise r.fail("n_frames", f"expected a positive whole number, got "
-                     f"{_kind(n_frames) if isinstance(n_frames, _Digits) else repr(n_frames)}")
+                     f"{_kind(n_frames) if _huge(n_frames) else repr(n_frames)}")
     video = r.get(doc, "video", "", optional=True)
     camera = r.get(doc, "camera", "", optional=True)
     editor = r.get(doc, "editor", "", optional=True)
@@ -361,10 +382,11 @@ def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
     limit = max_frames(len(skeleton))
     if n_frames > limit:
         need = n_frames * len(skeleton) * 32 / 1024 ** 3
+        bound = (f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 3:g} GiB" if limit < MAX_FRAMES
+                 else f"humocap.motion.MAX_FRAMES = {MAX_FRAMES}")
         raise r.fail("n_frames", f"{n_frames} frames of {len(skeleton)} joints would need {need:.3g} GiB "
                      f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
-                     f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 3:g} GiB, at most {limit} frames "
-                     "for this skeleton")
+                     f"{bound}: at most {limit} frames for this skeleton")
     if keys is None:
         keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
     else:
@@ -494,16 +516,21 @@ def _per_joint(r: _Reader, obj: Any, names: tuple[str, ...], n: int, field: str,
 
 
 def _build(d: _Document, r: _Reader) -> KeyframeSet:
-    out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
-                      editor=d.editor)
+    """The KeyframeSet of a checked document: the poses made in bulk (:meth:`Pose.batch`)."""
     ks = d.keys
-    euler_of = dict(zip(ks.entered.tolist(), ks.euler))
-    for k, frame in enumerate(ks.frames.tolist()):
-        try:
-            pose = Pose(ks.roots[k], ks.quats[k], euler_of.get(k))
-            out.set(frame, pose)
-        except HumocapError as exc:
-            raise r.fail(f"keys[{k}]", f"key at frame {frame}: {exc}") from None
+    try:
+        out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
+                          editor=d.editor)
+        plain = np.ones(len(ks.frames), dtype=bool)
+        plain[ks.entered] = False
+        poses: list[Pose | None] = [None] * len(ks.frames)
+        for rows, euler in ((ks.entered, ks.euler), (np.flatnonzero(plain), None)):
+            made = Pose.batch(d.skeleton, ks.roots[rows], ks.quats[rows], euler, name="keys")
+            for k, pose in zip(rows.tolist(), made):
+                poses[k] = pose
+        out.update(zip(ks.frames.tolist(), poses))
+    except HumocapError as exc:  # the checks above cover these; kept so nothing leaves unnamed
+        raise r.fail("keys", str(exc)) from None
     return out
 
 
