@@ -369,6 +369,33 @@ class PoseSession:
             self._changed()
             self.pose = self.pose_at(self.frame)
 
+    def move_key(self, to: int) -> None:
+        """Move the key at the current frame to frame ``to`` (free, inside the video) and go
+        there; one undo step.  E.g. a key left outside a shorter video, moved back in."""
+        with self._lock:
+            if self.frame not in self.keys:
+                raise HumocapError(f"there is no key at frame {self.frame} to move")
+            if to != self.frame and to in self.keys:
+                raise HumocapError(f"to: frame {to} already has a key; delete it first")
+            self._checkpoint(("move",), merge=False)
+            try:
+                self.keys.move(self.frame, to)
+            except BaseException:
+                self._undo.pop()
+                raise
+            self.frame = int(to)
+            self._changed()
+            self.pose = self.pose_at(self.frame)
+
+    def set_camera(self, camera: dict | None) -> None:
+        """Record the camera (JSON-ready, e.g. ``Camera.to_dict()``) in the keys' metadata:
+        autosaved and undoable (a run of camera changes, e.g. a focal-length drag, is one
+        step), without counting as a change of the keys (the interpolated motions stay)."""
+        with self._lock:
+            self._checkpoint(("camera",), merge=True)
+            self.keys.camera = None if camera is None else dict(camera)
+        self.metadata_changed()
+
     def copy_previous_key(self) -> None:
         """Copy the nearest earlier key's pose to the current frame (as a key)."""
         with self._lock:

@@ -368,3 +368,32 @@ def test_a_failed_autosave_is_reported_loudly_at_exit(tmp_path):
     assert len(rescued) == 1 and str(rescued[0]) in err
     assert len(KeyframeSet.load(rescued[0])) == 41
     assert len(KeyframeSet.load(path)) == 1          # the read-only file was left as it was
+
+
+def test_a_camera_change_is_saved_and_undone_without_touching_the_keys(session):
+    session.go_to(10)
+    session.set_joint("l_elbow", [-30, 0, 0], degrees=True)
+    motion = session.motion()
+    version = session.version
+    for focal in (900.0, 950.0, 1000.0):              # a drag of the focal-length slider
+        session.set_camera({"focal_px": focal})
+    assert session.motion() is motion and session.version == version   # the keys did not change
+    assert on_disk(session).camera == {"focal_px": 1000.0}
+    session.undo()                                   # the whole drag is one step
+    assert session.keys.camera is None and on_disk(session).camera is None
+    assert session.keys.frames == [10]
+
+
+def test_a_key_can_be_moved(session):
+    session.go_to(80)
+    session.set_joint("l_hip", [-20, 0, 0], degrees=True)
+    pose = session.keys[80]
+    session.go_to(30)
+    with pytest.raises(HumocapError, match="no key at frame 30"):
+        session.move_key(40)
+    session.go_to(80)
+    session.move_key(40)
+    assert session.frame == 40 and session.keys.frames == [40] and session.keys[40] == pose
+    assert on_disk(session).frames == [40]
+    session.undo()
+    assert session.keys.frames == [80] and session.frame == 80
