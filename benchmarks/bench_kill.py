@@ -20,6 +20,7 @@ keys load in <= 1 s.  ``--write`` replaces this script's section of ``RESULTS.md
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -97,6 +98,7 @@ def main() -> None:
     parser.add_argument("--kills", type=int, default=200)
     args = parser.parse_args()
     failed: list[str] = []
+    load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         (work / "kills").mkdir()
@@ -124,7 +126,9 @@ def main() -> None:
         f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: `python benchmarks/bench_kill.py --write"
         f"{' --big' if args.big else ''}`.",
         "",
-        f"Machine: {machine_info('numpy ' + np.__version__)}.",
+        f"Machine: {machine_info('numpy ' + np.__version__)}; load average "
+        f"{' / '.join(f'{x:.2f}' for x in load)} (1 / 5 / 15 min) at the start, "
+        f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} at the end.",
         "",
         f"Kills: a 10-key file (400 frames, 16 joints); {counts['kills']} writers forked from one process "
         "that imported humocap, each a `PoseSession` that edits a key and writes in a loop (every second "

@@ -526,7 +526,8 @@ class PoseSession:
         """Write the keys to ``path`` and continue the session (and its autosave) there.
 
         The way out of a :attr:`conflict` that keeps both files as they are.  An existing
-        ``path`` is refused unless ``overwrite``.
+        ``path`` is refused unless ``overwrite`` (which also lets this session's keys
+        replace the other editor's in its own file: "keep mine").
         """
         path = Path(path)
         if path.exists() and not overwrite and path != self.path:
@@ -535,10 +536,11 @@ class PoseSession:
             with self._lock:
                 version, extra = self._version, self._unsaved_extra
                 text = keyframes.dumps(self.keys, path)
-            if overwrite or path == self.path:
+                expect = self._stamp if path == self.path else None
+            if overwrite:
                 stamp = files.atomic_write_text(path, text)
-            else:
-                stamp = files.atomic_write_text(path, text, expect=None)   # not created meanwhile
+            else:                                   # not changed (or created) by another meanwhile
+                stamp = files.atomic_write_text(path, text, expect=expect)
             with self._lock:
                 self.path, self._stamp, self.conflict = path, stamp, None
                 self._saved_version = max(self._saved_version, version)

@@ -397,3 +397,24 @@ def test_a_key_can_be_moved(session):
     assert on_disk(session).frames == [40]
     session.undo()
     assert session.keys.frames == [80] and session.frame == 80
+
+
+def test_keeping_mine_over_a_conflict_takes_an_explicit_overwrite(tmp_path):
+    from humocap.session import WriteConflict
+    a, b, path = two_sessions(tmp_path)
+    try:
+        edit(a, 10, -30)
+        a.flush()
+        edit(b, 20, -60)
+        with pytest.raises(WriteConflict):
+            b.flush()
+        with pytest.raises(WriteConflict):
+            b.save_as(path)                          # the same file, not forced: still refused
+        assert KeyframeSet.load(path).frames == [10]
+        b.save_as(path, overwrite=True)              # "keep mine"
+        assert KeyframeSet.load(path).frames == [20] and b.conflict is None
+    finally:
+        b.close()
+    edit(a, 30, -5)
+    with pytest.raises(WriteConflict):               # now a is the one behind
+        a.close()
