@@ -1,9 +1,9 @@
 """Benchmark: key files under SIGKILL and a second editor, and the time to load many keys.
 
-* **kills**: the campaign of ``tests/test_kill.py`` (200 forked ``PoseSession`` writers of
-  one key file, every second one writing by its autosave thread, the others by
-  ``save()``, each SIGKILLed after a random 0-60 ms, then a second editor that had the
-  file open all along edits and saves): kills, torn files, temp files present after a
+* **kills**: the campaign of ``tests/test_kill.py`` (200 forked writers of one key file,
+  in turn a ``PoseSession`` writing by its autosave thread, one writing by ``save()`` and
+  a plain ``KeyframeSet.save``, each SIGKILLed after a random 0-60 ms, then a second
+  editor that had the file open all along edits and saves): kills, torn files, temp files present after a
   kill and left after the next open, conflicts detected / missed / false alarms.
 * **loading**: ``KeyframeSet.load`` of 10,000 keys (and with ``--big`` 130,000) of the
   16-joint humanoid, every key with entered Euler angles (the editor's keys), best of 3
@@ -131,8 +131,9 @@ def main() -> None:
         f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} at the end.",
         "",
         f"Kills: a 10-key file (400 frames, 16 joints); {counts['kills']} writers forked from one process "
-        "that imported humocap, each a `PoseSession` that edits a key and writes in a loop (every second "
-        "one by its autosave thread, the others by `save()`), SIGKILLed after a random 0-60 ms; then a "
+        "that imported humocap, each editing a key and writing in a loop (in turn a `PoseSession` by its "
+        "autosave thread, one by `save()`, and a plain `KeyframeSet.save`), SIGKILLed after a random "
+        "0-60 ms; then a "
         "second `PoseSession`, open on the file since before the writer started, edits and saves "
         f"({seconds:.0f} s in all; `tests/test_kill.py` runs the same in CI).",
         "",

@@ -1,14 +1,13 @@
-"""Key-frame files: exact round trips, clear errors naming the field, atomic writes under kill -9."""
+"""Key-frame files: exact round trips, clear errors naming the field, the atomic writer
+(kill -9 during saves: tests/test_kill.py)."""
 
 from __future__ import annotations
 
 import json
 import os
-import signal
 import stat
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -161,48 +160,7 @@ def test_missing_file():
 
 
 # ----------------------------------------------------------------------------- atomic writes
-WRITER = textwrap.dedent("""
-    import sys
-    sys.path.insert(0, {tests!r})
-    from test_keyframes_io import make_session
-    path = sys.argv[1]
-    sessions = [make_session(seed=s) for s in (1, 2)]
-    sessions[0].save(path)
-    print("ready", flush=True)
-    i = 0
-    while True:
-        i += 1
-        sessions[i % 2].save(path)
-""")
-
-
-def test_killing_a_writer_mid_save_never_leaves_a_broken_file(tmp_path):
-    path = tmp_path / "session.humocap.json"
-    script = tmp_path / "writer.py"
-    script.write_text(WRITER.format(tests=str(Path(__file__).parent)))
-    valid = set()
-    for seed in (1, 2):
-        p = tmp_path / f"ref{seed}.json"
-        make_session(seed=seed).save(p)
-        valid.add(p.read_bytes())
-    rng = np.random.default_rng(7)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    # A kill that lands inside a save (between creating the temp file and renaming it)
-    # leaves a stray temp file: keep killing until that has happened often enough.
-    wanted, attempts, mid_save = 5, 0, 0
-    while mid_save < wanted and attempts < 150:
-        attempts += 1
-        before = len(list(tmp_path.glob("*.tmp")))
-        proc = subprocess.Popen([sys.executable, str(script), str(path)], stdout=subprocess.PIPE, env=env)
-        assert proc.stdout.readline().strip() == b"ready"
-        time.sleep(rng.uniform(0.0, 0.08))          # land the kill anywhere in the save loop
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        proc.stdout.close()
-        mid_save += len(list(tmp_path.glob("*.tmp"))) - before
-        assert path.read_bytes() in valid            # the old file or the new one, whole
-        assert len(KeyframeSet.load(path)) >= 78
-    assert mid_save >= wanted, f"only {mid_save} of {attempts} kills landed inside a save"
+# Kills during saves: tests/test_kill.py (200 SIGKILLs of forked writers, plain saves too).
 
 
 def test_a_failed_save_keeps_the_previous_file(tmp_path, monkeypatch):

@@ -92,13 +92,13 @@ def run_kill_campaign(work: Path, kills: int = KILLS, seed: int = 7) -> tuple[di
     started = time.monotonic()
     try:
         for i in range(kills):
-            mode = "autosave" if i % 2 == 0 else "save"
+            mode = ("autosave", "save", "plain")[i % 3]
             path.write_bytes(ref.read_bytes())
             before = path.read_bytes()
             other = PoseSession.open(path)                # the second editor, open all along
             pid = int(zygote.ask(f"fork {mode} {path}").split()[1])
             assert zygote.read() == f"ready {pid}"
-            time.sleep(rng.uniform(0.0, 0.06))            # land anywhere in the write loop
+            time.sleep(rng.uniform(0.0, 0.06))            # land anywhere in the writes that follow
             os.kill(pid, signal.SIGKILL)
             assert zygote.ask(f"reap {pid}").startswith(f"reaped {pid}")
             counts["kills"] += 1
@@ -139,5 +139,5 @@ def test_200_kills_during_save_and_autosave(tmp_path):
     assert counts["torn"] == 0, counts
     assert counts["temps_left_after_open"] == 0, counts
     assert counts["missed"] == 0 and counts["false_alarms"] == 0, counts
-    assert counts["changed"] >= KILLS // 2, counts            # most kills came after a write
+    assert counts["changed"] == KILLS, counts                 # every kill came after a write
     assert counts["temps_seen_after_kill"] >= 5, counts       # and some landed inside one

@@ -611,15 +611,17 @@ def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) ->
     return _joined(parts, len(names)), i + 1
 
 
+def _text(raw: bytes, path: str | os.PathLike) -> str:
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
+
+
 def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
     """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
     if isinstance(text, bytes):
-        if not text.strip():
-            raise FileFormatError(path, "the file is empty")
-        try:
-            text = text.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
+        text = _text(text, path)
     if not text.strip():
         raise FileFormatError(path, "the file is empty")
     r = _Reader(path)
@@ -651,7 +653,9 @@ def load_stamped(path: str | os.PathLike) -> tuple[KeyframeSet, FileStamp]:
         raise FileFormatError(path, "is a directory, expected a key-frame file") from None
     except PermissionError as exc:
         raise FileFormatError(path, f"cannot be read: {exc.strerror or exc}") from None
-    return loads(raw, path), stamp
+    text = _text(raw, path)
+    del raw                                   # a big file's bytes need not live beside its text
+    return loads(text, path), stamp
 
 
 def load(path: str | os.PathLike) -> KeyframeSet:
