@@ -7,11 +7,11 @@
   kill and left after the next open, conflicts detected / missed / false alarms.
 * **loading**: ``KeyframeSet.load`` of 10,000 keys (and with ``--big`` 130,000) of the
   16-joint humanoid, every key with entered Euler angles (the editor's keys), best of 3
-  rounds (1 for ``--big``), and the peak resident memory of a fresh child process that
-  loads the file (VmHWM), beside the same for ``json.loads`` of the file alone (the floor
+  interleaved runs (1 for ``--big``), each in a fresh process: wall and CPU time and peak
+  resident memory (VmHWM), beside the same for ``json.load`` of the file alone (the floor
   of the standard library's parser).
 
-Targets: no torn file, no temp file after an open, every second editor detected; 10,000
+Targets: no torn file, no temp file after an open, the second editor told every time; 10,000
 keys load in <= 1 s.  ``--write`` replaces this script's section of ``RESULTS.md``::
 
     PYTHONPATH=. python benchmarks/bench_kill.py [--write] [--big] [--kills N]
@@ -44,17 +44,17 @@ SECTION = "## Key files: kill test and loading"
 PEAK = textwrap.dedent("""
     import sys, time, json
     path, what = sys.argv[1], sys.argv[2]
-    t = time.perf_counter()
     if what == "load":
         from humocap import KeyframeSet
-        t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
+    if what == "load":
         n = len(KeyframeSet.load(path))
     else:
         with open(path, encoding="utf-8") as f:
             n = len(json.load(f)["keys"])
-    seconds = time.perf_counter() - t
+    seconds, cpu = time.perf_counter() - t, time.process_time() - c
     peak = [int(l.split()[1]) for l in open("/proc/self/status") if l.startswith("VmHWM")][0]
-    print(n, seconds, peak / 1024)
+    print(n, seconds, cpu, peak / 1024)
 """)
 
 
@@ -85,10 +85,11 @@ def key_file(folder: Path, n: int) -> Path:
     return path
 
 
-def child(path: Path, what: str) -> tuple[int, float, float]:
+def child(path: Path, what: str) -> tuple[int, float, float, float]:
+    """Keys read, wall and CPU seconds, peak RSS (MB) of a fresh process that reads ``path``."""
     out = subprocess.run([sys.executable, "-c", PEAK, str(path), what], capture_output=True, text=True,
                          check=True, timeout=1800).stdout.split()
-    return int(out[0]), float(out[1]), float(out[2])
+    return int(out[0]), float(out[1]), float(out[2]), float(out[3])
 
 
 def main() -> None:
@@ -110,17 +111,18 @@ def main() -> None:
         for n in (10_000, 130_000) if args.big else (10_000,):
             path = key_file(work, n)
             size = path.stat().st_size / 1e6
-            if n <= 10_000:
-                best = min(_timed(path) for _ in range(3))
-            else:
-                best = _timed(path)
-            got, load_s, load_peak = child(path, "load")
-            _, json_s, json_peak = child(path, "json")
-            assert got == n
-            rows.append(f"| {n:,} | {size:.0f} MB | {best:.2f} s | {load_peak:.0f} MB | {json_s:.2f} s | "
-                        f"{json_peak:.0f} MB |")
-            if n == 10_000 and best > 1.0:
-                failed.append(f"10,000 keys load in {best:.2f} s (target <= 1 s)")
+            runs = {"load": [], "json": []}
+            for _ in range(3 if n <= 10_000 else 1):          # interleaved: the same machine noise
+                for what in runs:
+                    got, *measured = child(path, what)
+                    assert got == n
+                    runs[what].append(measured)
+            (load_s, load_cpu, load_peak), (json_s, json_cpu, json_peak) = (
+                [min(column) for column in zip(*runs[what])] for what in ("load", "json"))
+            rows.append(f"| {n:,} | {size:.0f} MB | {load_s:.2f} s | {load_cpu:.2f} s | {load_peak:.0f} MB | "
+                        f"{json_s:.2f} s | {json_cpu:.2f} s | {json_peak:.0f} MB |")
+            if n == 10_000 and load_s > 1.0:
+                failed.append(f"10,000 keys load in {load_s:.2f} s (target <= 1 s)")
             path.unlink()
     body = [
         f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: `python benchmarks/bench_kill.py --write"
@@ -148,20 +150,16 @@ def main() -> None:
         f"| second editor told of the change (detected / missed / false alarms) | {counts['detected']} / "
         f"{counts['missed']} / {counts['false_alarms']} | all / 0 / 0 |",
         "",
-        "Loading (every key with entered Euler angles; `load` best of 3, peak memory of a fresh "
-        "process; `json.loads` of the same file alone for comparison):",
+        "Loading (every key with entered Euler angles), each in a fresh process: `KeyframeSet.load`, "
+        "and `json.load` of the same file alone (the floor: the standard library's parser builds "
+        "every float); wall and CPU seconds (best of 3 interleaved runs for 10,000 keys, one for "
+        "130,000), peak resident memory (VmHWM):",
         "",
-        "| keys | file | `KeyframeSet.load` | its peak RSS | `json.load` alone | its peak RSS |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| keys | file | `load` wall | CPU | peak RSS | `json.load` wall | CPU | peak RSS |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
         *rows,
     ]
     publish(SECTION, body, failed, args.write)
-
-
-def _timed(path: Path) -> float:
-    t = time.perf_counter()
-    KeyframeSet.load(path)
-    return time.perf_counter() - t
 
 
 if __name__ == "__main__":

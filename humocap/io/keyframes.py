@@ -47,6 +47,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import operator
 import os
 import re
 from pathlib import Path
@@ -403,32 +404,31 @@ def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int =
     """Key entries ``keys[offset:offset + len(entries)]`` as arrays, every value's type and
     shape checked: one pass of dict look-ups, then numpy.  Anything irregular is handed
     to :func:`_key_errors`, which names the field."""
-    name_set = set(names)
     n, nj = len(entries), len(names)
-    frames = np.empty(n, dtype=np.int64)
-    roots, quat_rows, euler_rows, entered = [], [], [], []
+    per_joint = operator.itemgetter(*names) if nj > 1 else (lambda d: (d[names[0]],))
+    frames, roots, quat_rows, euler_rows, entered = [], [], [], [], []
     for k, entry in enumerate(entries):
-        if type(entry) is not dict:
+        try:
+            frame, rot, eul = entry["frame"], entry["rotations"], entry.get("euler")
+            roots.append(entry["root_position"])
+            if type(frame) is not int or type(rot) is not dict or len(rot) != nj:
+                raise KeyError
+            quat_rows.extend(per_joint(rot))             # all the joints, and only them
+            if eul is not None:
+                if type(eul) is not dict or len(eul) != nj:
+                    raise KeyError
+                euler_rows.extend(per_joint(eul))
+                entered.append(offset + k)
+        except (KeyError, TypeError, AttributeError):
             _key_errors(r, entries, names, k, offset)
-        frame, root, rot = entry.get("frame"), entry.get("root_position"), entry.get("rotations")
-        if type(frame) is not int or type(rot) is not dict or rot.keys() != name_set:
-            _key_errors(r, entries, names, k, offset)
-        frames[k] = frame
-        roots.append(root)
-        quat_rows.extend(map(rot.__getitem__, names))
-        eul = entry.get("euler")
-        if eul is not None:
-            if type(eul) is not dict or eul.keys() != name_set:
-                _key_errors(r, entries, names, k, offset)
-            euler_rows.extend(map(eul.__getitem__, names))
-            entered.append(offset + k)
+        frames.append(frame)
     roots_a = _numbers(roots, 3)
     quats = _numbers(quat_rows, 4)
     euler = _numbers(euler_rows, 3)
     if roots_a is None or quats is None or euler is None:
         _key_errors(r, entries, names, 0, offset)
-    return _Keys(frames, roots_a, quats.reshape(n, nj, 4), euler.reshape(len(entered), nj, 3),
-                 np.array(entered, dtype=np.int64))
+    return _Keys(np.array(frames, dtype=np.int64), roots_a, quats.reshape(n, nj, 4),
+                 euler.reshape(len(entered), nj, 3), np.array(entered, dtype=np.int64))
 
 
 def _joined(parts: list[_Keys], nj: int) -> _Keys:
@@ -478,10 +478,14 @@ def _numbers(rows: list, width: int) -> np.ndarray | None:
     """``rows`` (lists of ``width`` finite JSON numbers) as an (N, width) array, or None."""
     if not rows:
         return np.zeros((0, width))
-    if set(map(type, rows)) != {list} or set(map(len, rows)) != {width}:
+    try:
+        if set(map(len, rows)) != {width}:
+            return None
+        # leaves of JSON numbers only (a string, object or list row shows its str leaves)
+        if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
+            return None                                  # strings, true/false, null, huge integers
+    except TypeError:                                    # a number or null where a list belongs
         return None
-    if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
-        return None                                      # strings, true/false, null, huge integers
     a = np.array(rows, dtype=np.float64)
     return a if np.isfinite(a).all() else None
 
