@@ -44,6 +44,8 @@ positions); ``n_frames`` is refused when the motion interpolated over it would n
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 import json
 import math
@@ -51,6 +53,7 @@ import operator
 import os
 import re
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -622,8 +625,26 @@ def _text(raw: bytes, path: str | os.PathLike) -> str:
         raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
 
 
+@contextlib.contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """Pause the cyclic garbage collector: parsing makes millions of objects and no cycles,
+    and the collector's passes over them grow with the file (a fifth of a 10,000-key load)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
     """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
+    with _no_cycle_collection():
+        return _loads(text, path)
+
+
+def _loads(text: str | bytes, path: str | os.PathLike) -> KeyframeSet:
     if isinstance(text, bytes):
         text = _text(text, path)
     if not text.strip():
