@@ -54,6 +54,12 @@ naming the file, the line (``.line``, 1-based) and what was expected: a missing
 a non-number, NaN or infinity, a wrong number of values on a line of motion, unbalanced
 braces, a duplicate joint name, a frame count that disagrees with the motion lines.
 
+Limits, checked before anything that size is allocated, each error naming its limit: a
+number beyond ±:data:`MAX_VALUE` is out of range; more than :data:`MAX_JOINTS` joints are
+not read; ``Frames:`` may not exceed :func:`frame_limit` (frames × joints × 32 bytes ≤
+:data:`MAX_MOTION_BYTES`, the memory budget the CSV and H-Anim readers share).  A folder
+is a :class:`~humocap.errors.FileFormatError` ("is a folder").
+
 Writing
 -------
 :func:`save` writes ``HIERARCHY``/``ROOT``/``JOINT``/``End Site``, ``OFFSET``,
@@ -86,12 +92,13 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 from ..motion import Motion
+from ..errors import GimbalLockWarning
 from ..rotations import euler_from_quat, quat_from_euler
 from ..skeleton import Skeleton
 from .files import atomic_write_text
 
 __all__ = ["load", "read", "save", "BvhFile", "BvhInfo", "CHANNEL_NAMES", "UNIT_GUESSES",
-           "NICE_FPS"]
+           "NICE_FPS", "MAX_JOINTS", "MAX_MOTION_BYTES", "MAX_VALUE", "frame_limit"]
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -111,6 +118,34 @@ NICE_FPS = tuple(sorted(
      360.0, 480.0, 500.0, 960.0, 1000.0]
     + [r * 1000.0 / 1001.0 for r in (24.0, 30.0, 60.0, 120.0, 240.0)]))
 
+#: Memory budget of a motion read from a file (BVH, CSV, H-Anim X3D): frames × joints ×
+#: 32 bytes (one float64 quaternion per joint and frame, the size of ``Motion.rotations``;
+#: interpolation and forward kinematics take a few times that) may not exceed it.  A file
+#: that asks for more is refused before anything that size is allocated: 512 MiB is
+#: 16,777,216 joint-frames, e.g. 524,288 frames (2.4 h at 60 fps) of a 32-joint skeleton.
+MAX_MOTION_BYTES = 512 * 2**20
+
+#: Largest magnitude of a number read from a motion file (metres, degrees, radians,
+#: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
+#: corrupt cell, and would overflow when squared or summed.
+MAX_VALUE = 1e9
+
+
+#: Most joints read from a BVH file: more than any rig has (fingers and face rigs have a few
+#: hundred), and the most that load in well under a second.
+MAX_JOINTS = 4096
+
+
+def frame_limit(n_joints: int) -> int:
+    """The most frames a file of ``n_joints`` joints may hold: frames × joints × 32 bytes
+    ≤ :data:`MAX_MOTION_BYTES`.
+
+    >>> frame_limit(16)
+    1048576
+    """
+    return MAX_MOTION_BYTES // (32 * max(int(n_joints), 1))
+
+
 _ROTATIONS = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
 _CANONICAL = {c.lower(): c for c in CHANNEL_NAMES}
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
@@ -118,7 +153,6 @@ _NOT_NUMERIC = re.compile(r"[^0-9eE+\-.\s]")        # a character no number cont
 _NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _FRAMES = re.compile(r"frames\s*:\s*(.*)", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"frame\s+time\s*:\s*(.*)", re.IGNORECASE)
-_LINE_END = re.compile(r"\r\n|\r|\n")
 _Z_UP_ORDER = str.maketrans("YZ", "ZY")
 
 
@@ -233,6 +267,9 @@ def _number(tokens: _Tokens, word: str, line: int, what: str) -> float:
     value = float(word)
     if not math.isfinite(value):
         raise tokens.fail(f"expected {what}, got {word!r}, which overflows to infinity", line)
+    if abs(value) > MAX_VALUE:
+        raise tokens.fail(f"expected {what}, got {word!r}, which is out of range (expected at "
+                          f"most {MAX_VALUE:g} in magnitude)", line)
     return value
 
 
@@ -293,6 +330,8 @@ def _open_joint(tokens: _Tokens, joints: list[_Joint], seen: dict[str, int], kin
         raise tokens.fail(f"duplicate joint name {name!r} (first on line {seen[name]}); "
                           "expected unique names", line)
     seen[name] = line
+    if len(joints) == MAX_JOINTS:
+        raise tokens.fail(f"more than the limit of {MAX_JOINTS} joints (MAX_JOINTS)", line)
     tokens.keyword("{", f"'{{' after {kind} {name}")
     tokens.keyword("OFFSET", f"OFFSET first in {name}")
     joint = _Joint(name, parent, line, tokens.numbers(3, f"OFFSET of {name}"))
@@ -306,9 +345,9 @@ def _open_joint(tokens: _Tokens, joints: list[_Joint], seen: dict[str, int], kin
 def _channels(tokens: _Tokens, name: str) -> tuple[str, ...]:
     _, line = tokens.take("CHANNELS")
     word, count_line = tokens.take("the number of channels after CHANNELS")
-    if not re.fullmatch(r"\d+", word, re.ASCII) or int(word) > 6:
-        raise tokens.fail(f"expected a number of channels from 0 to 6 after CHANNELS, got {word!r}",
-                          count_line)
+    if not re.fullmatch(r"0*[0-6]", word, re.ASCII):     # (no int() of a 5000-digit word)
+        raise tokens.fail(f"expected a number of channels from 0 to 6 after CHANNELS, got "
+                          f"{word[:20]!r}{'…' if len(word) > 20 else ''}", count_line)
     n = int(word)
     channels: list[str] = []
     for k in range(n):
@@ -356,12 +395,17 @@ def _header(tokens: _Tokens, pattern: re.Pattern, what: str) -> tuple[str, int]:
     return match.group(1).strip(), tokens.next_row
 
 
-def _parse_motion(tokens: _Tokens, n_channels: int) -> tuple[np.ndarray, float]:
+def _parse_motion(tokens: _Tokens, n_channels: int, n_joints: int) -> tuple[np.ndarray, float]:
     """The values (F, n_channels) and the frame time, after the MOTION line."""
     word, frames_line = _header(tokens, _FRAMES, "Frames:")
     if not re.fullmatch(r"\d+", word, re.ASCII):
-        raise tokens.fail(f"expected a whole number of frames after 'Frames:', got {word!r}",
+        raise tokens.fail(f"expected a whole number of frames after 'Frames:', got {word[:40]!r}",
                           frames_line)
+    limit = frame_limit(n_joints)
+    if len(word.lstrip("0")) > len(str(limit)) or int(word) > limit:    # no int() of 5000 digits
+        raise tokens.fail(f"'Frames: {word[:20]}{'…' if len(word) > 20 else ''}' is more than the "
+                          f"limit of {limit} frames for {n_joints} joints (frames × joints × 32 bytes "
+                          f"≤ MAX_MOTION_BYTES = {MAX_MOTION_BYTES // 2**20} MiB)", frames_line)
     n_frames = int(word)
     word, time_line = _header(tokens, _FRAME_TIME, "Frame Time:")
     frame_time = _number(tokens, word, time_line, "a frame time in seconds after 'Frame Time:'")
@@ -369,18 +413,29 @@ def _parse_motion(tokens: _Tokens, n_channels: int) -> tuple[np.ndarray, float]:
         raise tokens.fail(f"expected a positive frame time after 'Frame Time:', got {word!r}",
                           time_line)
     first = tokens.next_row
-    rows = [(first + i + 1, s) for i, s in enumerate(tokens.lines[first:]) if s.strip()]
+    rows = []                              # (line, text), at most one more than announced
+    for i, s in enumerate(tokens.lines[first:]):
+        if s.strip():
+            rows.append((first + i + 1, s))
+            if len(rows) > n_frames:
+                break
     if n_channels == 0:
         if rows:
             raise tokens.fail("expected no motion values (no joint has channels), got "
                               f"{rows[0][1].split()[0]!r}", rows[0][0])
         return np.zeros((n_frames, 0)), frame_time
+    if len(rows) > n_frames:               # before converting more values than announced
+        rest = tokens.lines[rows[-1][0]:]
+        found = len(rows) + sum(map(bool, map(str.strip, rest)))
+        raise tokens.fail(f"'Frames: {n_frames}' disagrees with the motion: expected {n_frames} "
+                          f"lines of values, found {found} (lines {rows[0][0]}–{tokens.last_line})",
+                          frames_line)
     words = [s.split() for _, s in rows]
     try:                                   # fast path; any problem → the in-order scan
         if any(len(w) != n_channels for w in words) or any(_NOT_NUMERIC.search(s) for _, s in rows):
             raise ValueError
         values = np.array([w for row in words for w in row], dtype=np.float64)
-        if not np.all(np.isfinite(values)):
+        if not np.all(np.abs(values) <= MAX_VALUE):        # NaN, infinity, out of range
             raise ValueError
     except ValueError:
         _raise_first_bad_row(tokens, rows, n_channels)
@@ -409,7 +464,7 @@ def _split_lines(raw: bytes) -> list[str]:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    return _LINE_END.split(text)
+    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")     # LF, CRLF or CR
 
 
 def _guess_scale(path: str, height: float) -> tuple[str, float]:
@@ -505,13 +560,13 @@ def read(path: str | os.PathLike, *, scale: float | None = None, up_axis: str = 
     except FileNotFoundError:
         raise FileNotFoundError(f"{path_s}: no such BVH file") from None
     except IsADirectoryError:
-        raise FileFormatError(path_s, "is a directory, expected a BVH file") from None
+        raise FileFormatError(path_s, "is a folder, expected a .bvh file") from None
     if b"\x00" in raw:
         raise FileFormatError(path_s, "contains NUL bytes: a binary file, expected BVH text", line=1)
     tokens = _Tokens(path_s, _split_lines(raw))
     joints = _parse_hierarchy(tokens)
     n_channels = sum(len(j.channels) for j in joints)
-    values, frame_time = _parse_motion(tokens, n_channels)
+    values, frame_time = _parse_motion(tokens, n_channels, len(joints))
     rest = _rest_points(tokens, joints)
     height = float(np.ptp(rest[:, 1 if up_axis == "y" else 2]))
     if scale is None:
@@ -681,8 +736,9 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion, *,
         if not name or any(c.isspace() or c in "{}" for c in name):
             raise HumocapError(f"skeleton: joint name {name!r} cannot be written to BVH; expected "
                                "one word without braces")
+    motion.check_uniform("a BVH file")
     orders = _channel_orders(skeleton, channel_orders)
-    angles = _unwrapped_angles(skeleton, motion.rotations, orders)
+    angles = unwrapped_angles(skeleton, motion.rotations, orders)
     moving = np.zeros(len(skeleton), dtype=bool)
     moving[0] = True
     if motion.offsets is not None:
@@ -726,19 +782,23 @@ def _channel_orders(skeleton: Skeleton, channel_orders) -> list[str]:
     return orders
 
 
-def _unwrapped_angles(skeleton: Skeleton, rotations: np.ndarray, orders: list[str]) -> np.ndarray:
-    """Euler angles (F, J, 3), degrees, in each joint's order, continuous over frames."""
+def unwrapped_angles(skeleton: Skeleton, rotations: np.ndarray, orders: list[str]) -> np.ndarray:
+    """Euler angles (F, J, 3), degrees, in each joint's order, as BVH and CSV files write
+    them: each angle unwrapped over frames (no step over 180°), the principal branch of the
+    decomposition kept, so every row gives its frame's rotation exactly.  (For smooth paths
+    that should also stay on one branch through gimbal lock, see
+    :func:`humocap.rotations.continuous_euler`.)  One warning names the joints at gimbal lock."""
     angles = np.empty(rotations.shape[:2] + (3,))
     locked = []
     for j, order in enumerate(orders):
         with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+            warnings.simplefilter("always", GimbalLockWarning)
             angles[:, j] = euler_from_quat(rotations[:, j], order, degrees=True)
         for w in caught:
-            if "gimbal lock" in str(w.message):
+            if issubclass(w.category, GimbalLockWarning):
                 locked.append(skeleton.joint_names[j])
             else:
-                warnings.warn(w.message, stacklevel=3)
+                warnings.warn(w.message, w.category, stacklevel=3)
     if locked:
         warnings.warn(f"gimbal lock in the Euler angles of {', '.join(dict.fromkeys(locked))}: the "
                       "written angles give the exact rotations, but their curves may jump there",
