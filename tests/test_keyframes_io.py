@@ -233,9 +233,9 @@ def test_n_frames_beyond_the_memory_budget_is_refused(tmp_path, good_doc):
     from humocap.motion import MAX_FRAMES
     good_doc["n_frames"] = 10 ** 9
     err = load_error(write(tmp_path, good_doc))
-    limit = min(kio.MAX_MOTION_BYTES // (16 * 4 * 8), MAX_FRAMES)    # 2 GiB of (F, 16, 4) float64
+    limit = min(kio.MAX_MOTION_BYTES // (16 * 4 * 8), MAX_FRAMES)    # the budget of (F, 16, 4) float64
     assert err.field == "n_frames" and f"at most {limit} frames" in str(err) and "477 GiB" in str(err)
-    assert ("MAX_MOTION_BYTES = 2 GiB" if limit < MAX_FRAMES else "MAX_FRAMES") in str(err)
+    assert ("MAX_MOTION_BYTES" if limit < MAX_FRAMES else "MAX_FRAMES") in str(err)
     good_doc["n_frames"] = limit                          # the limit itself is fine
     assert KeyframeSet.load(write(tmp_path, good_doc)).n_frames == limit
 
@@ -391,3 +391,15 @@ def test_a_stamped_write_refuses_a_changed_file(tmp_path):
     os.utime(path, ns=(1, 1))                          # touched, same bytes: not a conflict
     files.atomic_write_text(path, "five\n", expect=files.FileStamp.of_bytes(b"two\n", 0))
     assert path.read_text() == "five\n" and [p.name for p in tmp_path.iterdir()] == ["k.json"]
+
+
+def test_unreadable_text_names_the_line(tmp_path, good_doc):
+    text = json.dumps(good_doc, indent=1)
+    lines = text.split("\n")
+    path = tmp_path / "bad.humocap.json"
+    path.write_bytes("\n".join(lines[:5]).encode() + b"\n\xff\xfe" + "\n".join(lines[5:]).encode())
+    err = load_error(path)
+    assert "not UTF-8" in str(err) and err.line == 6
+    err = load_error(write(tmp_path, '{"a": "[[[\\"", "b":\n' + "[" * 5000 + "]" * 5000 + "}"))
+    assert "nested more than" in str(err) and err.line == 2
+    assert load_error(write(tmp_path, " \n ")).line == 1

@@ -39,7 +39,8 @@ would refuse to load.
 
 Limits: integers of more than 18 digits are refused (they cannot be frame counts or
 positions); ``n_frames`` is refused when the motion interpolated over it would not fit
-:data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions).
+:data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions; the budget
+every reader shares) or is over :data:`humocap.motion.MAX_FRAMES` (see :func:`max_frames`).
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_FRAMES, KeyframeSet, Pose
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
+from .bvh import MAX_MOTION_BYTES, frame_limit
 from .files import FileStamp, atomic_write_text, read_stamped
 
 __all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
@@ -69,11 +71,6 @@ __all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load"
 
 FORMAT = "humocap-keyframes"
 VERSION = 1
-
-#: Memory budget of one interpolated motion, bytes: a key file's ``n_frames`` is refused
-#: when ``n_frames × joints × 4 × 8`` (its float64 quaternions) exceeds it.  2 GiB: about
-#: 39 hours of 30 fps video for the 16-joint humanoid.
-MAX_MOTION_BYTES = 2 * 1024 ** 3
 
 _MAX_INT_DIGITS = 18          # |n| < 10**18: exact in int64, far below float overflow
 _EULER_TOL = 1e-6             # rad: entered Euler angles and their quaternion must agree
@@ -88,9 +85,11 @@ _CONVENTIONS = {
 
 
 def max_frames(n_joints: int) -> int:
-    """The most frames a key file for ``n_joints`` joints may have: what fits
-    :data:`MAX_MOTION_BYTES`, and at most :data:`humocap.motion.MAX_FRAMES`."""
-    return min(MAX_MOTION_BYTES // (max(int(n_joints), 1) * 4 * 8), MAX_FRAMES)
+    """The most frames a key file for ``n_joints`` joints may have: the motion interpolated
+    over them fits the readers' memory budget :data:`MAX_MOTION_BYTES` (``frames × joints ×
+    4 × 8`` bytes, :func:`humocap.io.bvh.frame_limit`), and at most
+    :data:`humocap.motion.MAX_FRAMES`."""
+    return min(frame_limit(n_joints), MAX_FRAMES)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -386,7 +385,7 @@ def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
     limit = max_frames(len(skeleton))
     if n_frames > limit:
         need = n_frames * len(skeleton) * 32 / 1024 ** 3
-        bound = (f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 3:g} GiB" if limit < MAX_FRAMES
+        bound = (f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 2:g} MiB" if limit < MAX_FRAMES
                  else f"humocap.motion.MAX_FRAMES = {MAX_FRAMES}")
         raise r.fail("n_frames", f"{n_frames} frames of {len(skeleton)} joints would need {need:.3g} GiB "
                      f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
@@ -622,7 +621,8 @@ def _text(raw: bytes, path: str | os.PathLike) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
+        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})",
+                              line=raw.count(b"\n", 0, exc.start) + 1) from None
 
 
 @contextlib.contextmanager
@@ -638,6 +638,28 @@ def _no_cycle_collection() -> Iterator[None]:
             gc.enable()
 
 
+_DEEP = 200                   # nesting depth reported for a document json cannot parse (a key file has 5)
+_NESTING = re.compile(r'\\.|["\[\]{}]')
+
+
+def _deep_line(text: str) -> int | None:
+    """The line where ``text``'s nesting first passes :data:`_DEEP` levels (outside strings)."""
+    depth, in_string = 0, False
+    for m in _NESTING.finditer(text):
+        c = m.group()
+        if c == '"':
+            in_string = not in_string
+        elif in_string or len(c) == 2:
+            continue
+        elif c in "[{":
+            depth += 1
+            if depth > _DEEP:
+                return text.count("\n", 0, m.start()) + 1
+        else:
+            depth -= 1
+    return None
+
+
 def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
     """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
     with _no_cycle_collection():
@@ -648,7 +670,7 @@ def _loads(text: str | bytes, path: str | os.PathLike) -> KeyframeSet:
     if isinstance(text, bytes):
         text = _text(text, path)
     if not text.strip():
-        raise FileFormatError(path, "the file is empty")
+        raise FileFormatError(path, "the file is empty", line=1)
     r = _Reader(path)
     streamed = _stream(text, r)
     if streamed is not None:
@@ -659,7 +681,8 @@ def _loads(text: str | bytes, path: str | os.PathLike) -> KeyframeSet:
         hint = " (the file looks cut short)" if exc.pos >= len(text.rstrip()) else ""
         raise FileFormatError(path, f"not valid JSON: {exc.msg}{hint}", line=exc.lineno) from None
     except RecursionError:
-        raise FileFormatError(path, "not valid JSON: nested too deeply") from None
+        raise FileFormatError(path, f"not valid JSON: nested more than {_DEEP} levels deep",
+                              line=_deep_line(text)) from None
     return from_dict(doc, path)
 
 
