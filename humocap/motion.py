@@ -417,7 +417,9 @@ class KeyframeSet:
         return n
 
     # --------------------------------------------------------------- editing
-    def _frame(self, frame: int, name: str = "frame") -> int:
+    def check_frame(self, frame: object, name: str = "frame") -> int:
+        """``frame`` as an int if it is a whole frame index of this set (0 to n_frames - 1),
+        else a :class:`HumocapError` naming ``name``."""
         if isinstance(frame, (bool, np.bool_)) or not isinstance(frame, (int, np.integer)):
             raise HumocapError(f"{name}: expected a whole frame index, got {frame!r}")
         frame = int(frame)
@@ -446,13 +448,13 @@ class KeyframeSet:
 
     def set(self, frame: int, pose: Pose) -> None:
         """Record ``pose`` as the key at ``frame`` (replacing any key there)."""
-        frame = self._frame(frame)
+        frame = self.check_frame(frame)
         self._keys[frame] = self._accept(pose)
 
     def update(self, keys: Mapping[int, Pose] | Iterable[tuple[int, Pose]]) -> None:
         """Record many keys at once (all or none: nothing changes if one is bad)."""
         items = list(keys.items() if isinstance(keys, Mapping) else keys)
-        checked = {self._frame(f, f"keys[{i}].frame"): self._accept(p, f"keys[{i}].pose")
+        checked = {self.check_frame(f, f"keys[{i}].frame"): self._accept(p, f"keys[{i}].pose")
                    for i, (f, p) in enumerate(items)}
         self._keys.update(checked)
 
@@ -500,7 +502,7 @@ class KeyframeSet:
 
     def move(self, frame: int, to: int) -> None:
         """Move the key at ``frame`` to frame ``to`` (which must be free)."""
-        to = self._frame(to, "to")
+        to = self.check_frame(to, "to")
         if frame not in self._keys:
             raise HumocapError(f"frame: there is no key at frame {frame}")
         if to != frame and to in self._keys:

@@ -313,7 +313,7 @@ class PoseSession:
     # ------------------------------------------------------------------ navigation
     def go_to(self, frame: int) -> Pose:
         """Make ``frame`` current (discarding a pending edit) and return its pose."""
-        frame = self.keys._frame(frame)
+        frame = self.keys.check_frame(frame)
         with self._lock:
             self.frame = frame
             self._pending_edit = False

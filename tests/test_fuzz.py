@@ -147,9 +147,6 @@ def key_file_reproducers(seed: fuzzing.Case) -> list[fuzzing.Case]:
     ]]
 
 
-@pytest.mark.xfail(strict=True, reason="humocap.io.keyframes (not this module's owner's) breaks the "
-                   "contract: raw OverflowError/ValueError/HumocapError, errors without a line or "
-                   "field, n_frames=10**9 accepted; remove this mark when it is fixed")
 def test_key_frame_files_meet_the_contract_on_mutated_files(seeds, tmp_path):
     """humocap.io.keyframes.load (another module's): the same contract."""
     target = fuzzing.targets()["keys"]

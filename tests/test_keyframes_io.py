@@ -230,12 +230,12 @@ def test_huge_numbers_are_format_errors_naming_the_field(tmp_path, good_doc):
 
 
 def test_n_frames_beyond_the_memory_budget_is_refused(tmp_path, good_doc):
-    from humocap.motion import MAX_FRAMES
     good_doc["n_frames"] = 10 ** 9
     err = load_error(write(tmp_path, good_doc))
-    limit = min(kio.MAX_MOTION_BYTES // (16 * 4 * 8), MAX_FRAMES)    # the budget of (F, 16, 4) float64
+    limit = kio.MAX_MOTION_BYTES // (16 * 4 * 8)                  # the budget of (F, 16, 4) float64
+    assert limit == 2 ** 20                                        # 512 MiB
     assert err.field == "n_frames" and f"at most {limit} frames" in str(err) and "477 GiB" in str(err)
-    assert ("MAX_MOTION_BYTES" if limit < MAX_FRAMES else "MAX_FRAMES") in str(err)
+    assert "MAX_MOTION_BYTES" in str(err)
     good_doc["n_frames"] = limit                          # the limit itself is fine
     assert KeyframeSet.load(write(tmp_path, good_doc)).n_frames == limit
 

@@ -59,7 +59,8 @@ def test_a_joint_slider_poses_the_model_records_a_key_and_changes_the_image(edit
     doc = saved(editor)
     assert [k["frame"] for k in doc["keys"]] == [0]
     assert doc["keys"][0]["euler"]["l_elbow"][0] == pytest.approx(np.radians(-90))
-    assert editor.status.value.startswith("1 key · autosaved")           # said once it is true
+    status = editor.status.value.split("<br>")[0].split(" · ")
+    assert status[0] == "1 key" and any(p.startswith("autosaved ") for p in status)   # said once true
 
 
 def test_body_translation_slider_moves_the_root(editor):
@@ -293,3 +294,23 @@ def test_a_shorter_video_keeps_every_key_and_says_which_lie_past_its_end(clip, t
         ed.close()
     back = KeyframeSet.load(path)                                 # the file still opens...
     assert back.frames == [10, 150] and back.n_frames == 200     # ...with every key
+
+
+def test_undo_after_a_focal_change_restores_the_focal_not_the_pose(editor):
+    # before: the focal change was not in the history, and undo took back the pose edit before it
+    editor.go_to(5)
+    editor.sliders["l_elbow.x"].value = -45.0
+    editor.wait()
+    pose_after_edit = editor.session.pose
+    focal0 = editor.camera.focal
+    motions = editor.session.motion("slerp")                    # cached interpolation
+    editor.focal.value = focal0 * 1.5
+    editor.wait()
+    assert editor.camera.focal == pytest.approx(focal0 * 1.5, rel=1e-3)
+    assert editor.session.motion("slerp") is motions            # a camera change is not a key change
+    editor.buttons["undo"].click()
+    editor.wait()
+    assert editor.camera.focal == pytest.approx(focal0)         # the focal comes back...
+    assert editor.focal.value == pytest.approx(focal0, rel=1e-3)
+    assert editor.session.pose == pose_after_edit               # ...and the pose edit stays
+    assert saved(editor)["camera"]["focal"] == pytest.approx(focal0)

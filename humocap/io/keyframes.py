@@ -40,7 +40,7 @@ would refuse to load.
 Limits: integers of more than 18 digits are refused (they cannot be frame counts or
 positions); ``n_frames`` is refused when the motion interpolated over it would not fit
 :data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions; the budget
-every reader shares) or is over :data:`humocap.motion.MAX_FRAMES` (see :func:`max_frames`).
+every reader shares; see :func:`max_frames`).
 """
 
 from __future__ import annotations
@@ -60,10 +60,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import FileFormatError, HumocapError
-from ..motion import MAX_FRAMES, KeyframeSet, Pose
+from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose, frame_limit
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .bvh import MAX_MOTION_BYTES, frame_limit
 from .files import FileStamp, atomic_write_text, read_stamped
 
 __all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
@@ -86,10 +85,9 @@ _CONVENTIONS = {
 
 def max_frames(n_joints: int) -> int:
     """The most frames a key file for ``n_joints`` joints may have: the motion interpolated
-    over them fits the readers' memory budget :data:`MAX_MOTION_BYTES` (``frames × joints ×
-    4 × 8`` bytes, :func:`humocap.io.bvh.frame_limit`), and at most
-    :data:`humocap.motion.MAX_FRAMES`."""
-    return min(frame_limit(n_joints), MAX_FRAMES)
+    over them fits the memory budget :data:`humocap.motion.MAX_MOTION_BYTES` (``frames ×
+    joints × 4 × 8`` bytes, :func:`humocap.motion.frame_limit`), as ``KeyframeSet`` checks."""
+    return frame_limit(n_joints)
 
 
 # ----------------------------------------------------------------------------- writing
@@ -385,8 +383,7 @@ def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
     limit = max_frames(len(skeleton))
     if n_frames > limit:
         need = n_frames * len(skeleton) * 32 / 1024 ** 3
-        bound = (f"MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 2:g} MiB" if limit < MAX_FRAMES
-                 else f"humocap.motion.MAX_FRAMES = {MAX_FRAMES}")
+        bound = f"humocap.motion.MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 2:g} MiB"
         raise r.fail("n_frames", f"{n_frames} frames of {len(skeleton)} joints would need {need:.3g} GiB "
                      f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
                      f"{bound}: at most {limit} frames for this skeleton")

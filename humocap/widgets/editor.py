@@ -525,8 +525,7 @@ class PoseEditor:
     def _on_focal(self, focal: float) -> None:
         if self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # a browser echo
             return
-        self.keys.camera = self.camera.with_focal(float(focal)).to_dict()
-        self.session._changed()               # saved with the keys
+        self.session.set_camera(self.camera.with_focal(float(focal)).to_dict())   # undoable, saved
         self._request_render()
 
     def _on_joint_picked(self, name: str) -> None:
@@ -582,6 +581,9 @@ class PoseEditor:
                     grid = s.min + round((float(value) - s.min) / s.step) * s.step
                     self._shown[key] = float(np.clip(grid, s.min, s.max))
                     s.value = self._shown[key]
+            focal = self.camera.focal                     # the camera is undoable too
+            if abs(self.focal.value - focal) > self.focal.step / 2:
+                self.focal.value = float(np.clip(focal, self.focal.min, self.focal.max))
         finally:
             self._syncing = False
 
