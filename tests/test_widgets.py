@@ -314,3 +314,37 @@ def test_undo_after_a_focal_change_restores_the_focal_not_the_pose(editor):
     assert editor.focal.value == pytest.approx(focal0, rel=1e-3)
     assert editor.session.pose == pose_after_edit               # ...and the pose edit stays
     assert saved(editor)["camera"]["focal"] == pytest.approx(focal0)
+
+
+def test_a_second_editor_on_the_same_file_is_told_and_offered_the_ways_out(clip, tmp_path):
+    # before: both editors said "autosaved" and the last writer's keys silently won
+    path = tmp_path / "shared.humocap.json"
+    a = PoseEditor(clip, path)
+    a.wait()
+    a.session.flush()
+    b = PoseEditor(clip, path)
+    try:
+        b.wait()
+        a.go_to(3)
+        a.sliders["l_knee.x"].value = 30.0
+        a.wait()
+        a.session.flush()                                          # A's key is in the file
+        b.go_to(9)
+        b.sliders["l_elbow.x"].value = -60.0
+        with pytest.raises(HumocapError, match="NOT overwritten"):
+            b.wait()                                               # B's write is refused...
+        b._update_status()
+        assert "NOT SAVED: another editor changed the key file" in b.status.value
+        assert b.conflict_row.layout.display == ""                 # ...and the ways out are shown
+        assert [k["frame"] for k in saved(a)["keys"]] == [3]       # A's keys are intact
+        b.buttons["merge"].click()
+        b.session.flush()
+        assert [k["frame"] for k in json.loads(path.read_text())["keys"]] == [3, 9]   # both
+        b._update_status()
+        assert b.conflict_row.layout.display == "none" and "NOT SAVED" not in b.status.value
+    finally:
+        for ed in (b, a):
+            try:
+                ed.close()
+            except HumocapError:                                   # A is now the stale one
+                pass

@@ -49,6 +49,8 @@ from ..errors import HumocapError
 from ..interpolation import METHODS
 from ..motion import KeyframeSet
 from ..overlay import draw_pose, encode_jpeg, export_overlay
+from ..io.files import FileStamp
+from ..io.keyframes import load_stamped
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
@@ -134,10 +136,13 @@ class PoseEditor:
         self.keys_path = Path(keys_path)
         self.notice = ""
         self._camera_memo = None
-        keys = self._open_keys(skeleton, camera)
+        keys, stamp = self._open_keys(skeleton, camera)
         state = keys.editor or {}
+        # the stamp of the bytes read: a second editor that writes the file after this one
+        # read it is detected before this one's next save (session.conflict)
         self.session = PoseSession(keys, self.keys_path, method=state.get("method", "slerp")
-                                   if state.get("method") in METHODS else "slerp", auto_key=auto_key)
+                                   if state.get("method") in METHODS else "slerp", auto_key=auto_key,
+                                   stamp=stamp)
         self._jpeg_quality = int(jpeg_quality)
         w, h = self.video.size
         s = min(1.0, max_width / w)
@@ -167,10 +172,10 @@ class PoseEditor:
         self._ready = True
 
     # ------------------------------------------------------------------ set-up
-    def _open_keys(self, skeleton: Skeleton | None, camera: Camera | None) -> KeyframeSet:
+    def _open_keys(self, skeleton: Skeleton | None, camera: Camera | None) -> tuple[KeyframeSet, FileStamp | None]:
         ref = {"path": str(self.video.path), "fingerprint": self.video.fingerprint}
         if self.keys_path.exists():
-            keys = KeyframeSet.load(self.keys_path)
+            keys, stamp = load_stamped(self.keys_path)
             old = (keys.video or {}).get("fingerprint")
             if old and old != ref["fingerprint"]:
                 self.notice = (f"This key file was made on another video ({(keys.video or {}).get('path')}, "
@@ -185,10 +190,10 @@ class PoseEditor:
                                    "stay in the file; move or remove them (they are in the go-to list)."
                                    if past else "."))
             keys.video = ref
-            return keys
+            return keys, stamp
         sk = skeleton or Skeleton.humanoid()
         cam = camera or Camera.default(*self.video.size)
-        return KeyframeSet(sk, self.video.fps, len(self.video), video=ref, camera=cam.to_dict())
+        return KeyframeSet(sk, self.video.fps, len(self.video), video=ref, camera=cam.to_dict()), None
 
     @property
     def skeleton(self) -> Skeleton:
@@ -325,11 +330,32 @@ class PoseEditor:
         self.joint_picker.observe(lambda ch: self._on_joint_picked(ch["new"]), "value")
         self.jump.observe(lambda ch: self._on_jump(ch["new"]), "value")
 
+        # shown only when another editor changed the key file (session.conflict): the ways out
+        self.conflict_row = W.HBox([
+            button("reload", "Reload theirs", "download", "take the keys in the file (undo brings yours back)",
+                   self.session.reload),
+            button("merge", "Merge (keep mine)", "code-branch",
+                   "keys from both; on a frame both changed, yours", lambda: self._merge()),
+            button("save_as", "Save mine as a copy", "save", "write your keys to NAME.mine.humocap.json and "
+                   "go on there", lambda: self._save_mine_as()),
+        ], layout=W.Layout(display="none"))
         options = W.HBox([self.method_picker, self.view_picker])
         look = W.HBox([self.opacity, self.focal, self.auto_key])
-        self.widget = W.VBox([self.image, nav, keys_row, self.status, self.jump,
+        self.widget = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row, self.jump,
                               W.HBox([find_keys, self.find_progress]), options, look,
                               self.joint_picker, self.groups])
+
+    def _merge(self) -> None:
+        result = self.session.merge("mine")
+        self.notice = (f"merged: {len(result.conflicts)} frames had both sides' poses, yours kept "
+                       f"({', '.join(map(str, result.conflicts[:10]))})" if result.conflicts else
+                       "merged: no frame had different poses on both sides")
+
+    def _save_mine_as(self) -> None:
+        target = self.keys_path.with_name(self.keys_path.name.replace(".humocap.json", "") + ".mine.humocap.json")
+        self.session.save_as(target)
+        self.keys_path = self.session.path
+        self.notice = f"your keys are in {target.name}; the other editor's stay in the original file"
 
     def _ipython_display_(self) -> None:
         from IPython.display import display
@@ -628,8 +654,12 @@ class PoseEditor:
             parts.append(f"preparing fast scrubbing {100 * done // max(total, 1)}%")
         if s.saved_at is not None:
             parts.append("autosaved " + time.strftime("%H:%M:%S", time.localtime(s.saved_at)))
-        if s.autosave_error is not None:
+        if s.conflict is not None:
+            parts.append(f"<span style='color:#b00'>NOT SAVED: another editor changed the key file "
+                         f"({escape(str(s.conflict))}). Reload theirs, merge, or save yours as a copy.</span>")
+        elif s.autosave_error is not None:
             parts.append(f"<span style='color:#b00'>AUTOSAVE FAILED: {escape(str(s.autosave_error))}</span>")
+        self.conflict_row.layout.display = "" if s.conflict is not None else "none"
         lines = [" · ".join(parts)]
         warnings = self.keys.check(video_frames=len(self.video))
         for w in warnings[:8]:
