@@ -57,7 +57,7 @@ def main() -> int:
     args = p.parse_args()
     n = args.cases or (QUICK_CASES if args.quick else CASES)
     out = Path(args.out or tempfile.mkdtemp(prefix="humocap-fuzz-"))
-    started = datetime.datetime.now(datetime.timezone.utc)
+    started = datetime.datetime.now(datetime.UTC)
     seeds = fuzzing.seeds(out / "seeds")
     targets = fuzzing.targets()
     rows, failed, notes = [], [], []

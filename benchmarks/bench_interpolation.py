@@ -37,9 +37,9 @@ from pathlib import Path
 
 import numpy as np
 import scipy
+from results import machine_info as _machine_line
+from results import publish
 from scipy.spatial.transform import RotationSpline, Slerp
-
-from results import machine_info as _machine_line, publish
 
 from humocap import METHODS, Skeleton, forward_kinematics, interpolate_rotations
 from humocap.rotations import quat_angle, quat_from_rotation, quat_from_rotvec, rotation_from_quat
@@ -228,7 +228,7 @@ def main(argv=None):
     print(f"timing {len(contenders)} contenders, {rounds} interleaved rounds ...", flush=True)
     samples, faults = time_interleaved(contenders, rounds)
     body, failed = report(samples, faults, rounds, notes)
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     command = " ".join(["python benchmarks/bench_interpolation.py"] + (argv if argv is not None else sys.argv[1:]))
     body = [f"Run {stamp}{' (quick: fewer than 30 rounds)' if rounds < 30 else ''}: `{command}`.",
             "", f"Machine: {machine_info()}.", ""] + body

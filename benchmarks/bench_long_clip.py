@@ -50,8 +50,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-
-from results import machine_info as _machine_line, publish
+from results import machine_info as _machine_line
+from results import publish
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## Long clip"
@@ -299,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         before_scrub["proxy_bytes_per_frame"] / 2**20
     after_rss_full = after_scrub["rss_end_mb"] + max(after_scrub["proxy_cap_mb"] - after_scrub["proxy_mem_mb"], 0)
     lines = [
-        f"Run {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}: "
+        f"Run {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M UTC}: "
         f"`python benchmarks/bench_long_clip.py{' ' + ' '.join(argv if argv is not None else sys.argv[1:])}`.",
         "", f"Machine: {_machine_line(f'numpy {np.__version__}, OpenCV {cv2.__version__}')}.", "",
         f"Load average (1 min) {load_before[0]:.1f} before, {load_after[0]:.1f} after; other "
@@ -314,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{before_open['open_s'] / open_s:.0f}× |",
         f"| open + `frame(0)` in a fresh process | {before_open['open_s'] + before_open['first_frame_s']:.2f} s | "
         f"{after_open['open_s'] + after_open['first_frame_s']:.3f} s | "
-        f"{(before_open['open_s'] + before_open['first_frame_s']) / (after_open['open_s'] + after_open['first_frame_s']):.0f}× |",
+        f"{(before_open['open_s'] + before_open['first_frame_s'])
+           / (after_open['open_s'] + after_open['first_frame_s']):.0f}× |",
         f"| then `frame(n // 2)` (a seek) | {1e3 * before_open['middle_frame_s']:.0f} ms | "
         f"{1e3 * after_open['middle_frame_s']:.0f} ms | |",
         f"| scrubbing {scrub_s:g} s (`preview`, proxy building): previews | {before_scrub['previews']} | "
@@ -325,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
         f"| proxy in memory at the end | {before_scrub['proxy_mem_mb']:.0f} MiB | "
         f"{after_scrub['proxy_mem_mb']:.0f} MiB (cap {after_scrub['proxy_cap_mb']:.0f} MiB; "
         f"{after_scrub['proxy_disk_mb']:.0f} MiB in its file) | |",
-        f"| RSS peak while scrubbing (sampled; VmHWM) | {before_scrub['rss_peak_mb']:.0f} MB ({before_scrub['hwm_mb']:.0f}) | "
+        f"| RSS peak while scrubbing (sampled; VmHWM) | {before_scrub['rss_peak_mb']:.0f} MB "
+        f"({before_scrub['hwm_mb']:.0f}) | "
         f"{after_scrub['rss_peak_mb']:.0f} MB ({after_scrub['hwm_mb']:.0f}) | "
         f"{before_scrub['hwm_mb'] / after_scrub['hwm_mb']:.1f}× |",
         f"| proxy memory once built, whole clip | {before_full_mb:,.0f} MiB (extrapolated: "
@@ -343,7 +345,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{after_long['preview_ms_p90']:.1f} ms), {after_long['proxy_done']} frames built, "
             f"{after_long['proxy_disk_mb']:.0f} MiB on disk, {after_long['proxy_mem_mb']:.0f} MiB in memory; "
             f"RSS peak {after_long['rss_peak_mb']:.0f} MB (VmHWM {after_long['hwm_mb']:.0f} MB); with "
-            f"the default cap that is at most {after_long['hwm_mb'] - SMALL_CAP_MB + after_scrub['proxy_cap_mb']:.0f} MB "
+            "the default cap that is at most "
+            f"{after_long['hwm_mb'] - SMALL_CAP_MB + after_scrub['proxy_cap_mb']:.0f} MB "
             "(the cap's difference added).", ""]
     lines += ["| target | measured | result |", "|---|---:|---|"]
     failed = []

@@ -40,7 +40,8 @@ by side in one process, at 640x480 and 1280x720:
   once ``PoseEditor`` has built its proxy: a fresh frame, and a revisited one.
 * **export** at 640x480, on a clip of 1400 frames (the reference workload; the real
   clip's frames cycled, MPEG-4, a key every 18 frames):
-  ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps decoding, drawing and encoding in three threads),
+  ``export_video(view="mesh"/"skeleton", progress=False)`` in frames per second (it overlaps
+  decoding, drawing and encoding in three threads),
   the skeleton export with ``codec="h264"`` too (for browsers: its cost, no target), and
   its parts measured apart: sequential decoding alone (``frames()``), the rendering alone
   (``compose`` on frames already in the cache, no encoding), and the MPEG-4 encoding
@@ -93,17 +94,16 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import cv2
 import numpy as np
-
+import pyvista as pv
 from clips import cycled_frames
-from results import machine_info as _machine_line, publish
+from results import machine_info as _machine_line
+from results import publish
+from vtkmodules.vtkCommonMath import vtkMatrix4x4
 
 import humocap
 import humocap.render  # first: it selects EGL before VTK makes a window
-import cv2
-import pyvista as pv
-from vtkmodules.vtkCommonMath import vtkMatrix4x4
-
 from humocap import forward_kinematics
 from humocap._worker import RenderWorker
 from humocap.overlay import composite, encode_jpeg
@@ -1000,7 +1000,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="humocap-bench-posing-") as tmp:
         res = run(args, Path(tmp))
     body, failed = report(res)
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     command = " ".join(["python benchmarks/bench_posing.py"] + (argv if argv is not None else sys.argv[1:]))
     body = [f"Run {stamp}{' (quick: a smoke run, not a measurement)' if args.quick or res['rounds'] < 30 else ''}"
             f": `{command}`.", "", f"Machine: {machine_info()}.", ""] + body

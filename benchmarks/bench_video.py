@@ -67,9 +67,9 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 import cv2
 import numpy as np
-
 from clips import cycled_frames
-from results import machine_info as _machine_line, publish
+from results import machine_info as _machine_line
+from results import publish
 
 from humocap.video import VideoSource, write_video
 
@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     load_after = os.getloadavg()
 
     body, failed = report(samples, per_clip, memory, rounds, load_before, load_after)
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     command = " ".join(["python benchmarks/bench_video.py"]
                        + (argv if argv is not None else sys.argv[1:]))
     body = [f"Run {stamp}{' (quick: fewer than 30 rounds)' if rounds < 30 else ''}: "

@@ -240,13 +240,13 @@ def _euler_dot(axes, cs, qt) -> np.ndarray:
     zero = np.zeros_like(c0)
     w, v = c0, [zero, zero, zero]
     v[axes[0]] = s0
-    for (c, s), l in zip(cs[1:], axes[1:]):
-        y, z = (l + 1) % 3, (l + 2) % 3              # v x e_l = v_z e_y - v_y e_z (cyclic y, z)
+    for (c, s), axis in zip(cs[1:], axes[1:]):
+        y, z = (axis + 1) % 3, (axis + 2) % 3              # v x e_a = v_z e_y - v_y e_z (cyclic y, z)
         nv = [vi * c for vi in v]
-        nv[l] = nv[l] + s * w
+        nv[axis] = nv[axis] + s * w
         nv[y] = nv[y] + s * v[z]
         nv[z] = nv[z] - s * v[y]
-        w, v = w * c - s * v[l], nv
+        w, v = w * c - s * v[axis], nv
     return w * qt[0] + v[0] * qt[1] + v[1] * qt[2] + v[2] * qt[3]
 
 

@@ -40,9 +40,9 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from . import _quat
 from ._validation import check_array, check_quat, check_times
 from .errors import HumocapError
-from . import _quat
 from .rotations import euler_from_quat_per_joint, make_continuous, quat_from_euler_per_joint
 
 __all__ = ["METHODS", "check_method", "slerp", "nlerp", "interpolate_rotations", "angular_speed", "path_length"]

@@ -8,15 +8,15 @@ angles in radians in the API, in the joint's own order (``Skeleton.euler_orders`
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
+from . import _quat
 from ._validation import check_array, check_quat, check_times
 from .errors import HumocapError
-from . import _quat
 from .interpolation import Method, check_method, interpolate_rotations
 from .rotations import euler_from_quat_per_joint, quat_from_euler_per_joint
 from .skeleton import Skeleton, forward_kinematics
@@ -124,7 +124,7 @@ class Pose:
         return pose
 
     @classmethod
-    def rest(cls, skeleton: Skeleton) -> "Pose":
+    def rest(cls, skeleton: Skeleton) -> Pose:
         """The rest pose: root at its rest position, every rotation the identity."""
         n = len(skeleton)
         return cls._checked(_frozen(skeleton.offsets[0]), _frozen(np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))),
@@ -132,7 +132,7 @@ class Pose:
 
     @classmethod
     def from_euler(cls, skeleton: Skeleton, root_position: npt.ArrayLike, euler: npt.ArrayLike,
-                   degrees: bool = False) -> "Pose":
+                   degrees: bool = False) -> Pose:
         """A pose from per-joint Euler angles (J, 3) in each joint's order; keeps the angles."""
         e = check_array(euler, "euler", 3)
         if e.shape != (len(skeleton), 3):
@@ -174,7 +174,7 @@ class Pose:
                              None if e is None else orders) for k in range(len(roots))]
 
     def with_joint(self, skeleton: Skeleton, joint: int | str, euler: npt.ArrayLike,
-                   degrees: bool = False) -> "Pose":
+                   degrees: bool = False) -> Pose:
         """A copy with one joint set from Euler angles (3,) in that joint's order."""
         j = skeleton.joint_index(joint)
         e3 = check_array(euler, "euler", 3)
@@ -634,7 +634,7 @@ class KeyframeSet:
         save(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "KeyframeSet":
+    def load(cls, path: str | os.PathLike) -> KeyframeSet:
         """Read a key-frame file, validating every field."""
         from .io.keyframes import load
         return load(path)
@@ -643,7 +643,7 @@ class KeyframeSet:
 def _between(a: int, b: int) -> str:
     """The advice for a turn between the keys at frames a < b."""
     if b - a < 2:
-        return (f"No frame lies between these adjacent keys: move one of them further away, or "
+        return ("No frame lies between these adjacent keys: move one of them further away, or "
                 "make the turn smaller.")
     return f"Add a key in between, e.g. at frame {(a + b) // 2}."
 

@@ -40,8 +40,7 @@ from .camera import Camera
 from .errors import HumocapError
 from .motion import Motion
 from .skeleton import Skeleton
-from .video import VideoSource, resize, write_video
-from .video import check_output
+from .video import VideoSource, check_output, resize, write_video
 
 try:
     import cv2
@@ -313,7 +312,7 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
     check_output(out, codec, size=camera.size)   # codec, suffix, size: before the work
     scene_class = None
     if view == "mesh":
-        from .render import HumanoidScene   # PyVista: only for the shaded model
+        from .render import HumanoidScene  # PyVista: only for the shaded model
         scene_class = HumanoidScene
     with contextlib.ExitStack() as stack:
         source = video if isinstance(video, VideoSource) else stack.enter_context(VideoSource(video, cache_mb=0))

@@ -300,7 +300,8 @@ def continuous_euler(q: npt.ArrayLike, orders: str | Sequence[str], start: npt.A
     through ``b = ±90°`` jumps by 180° in ``a`` and ``c``.  Here each frame takes the triple
     (continued without 2π jumps) nearest to where the angles would be if they kept their
     rate (or nearest the last frame's after a jump of over 30° in one sample, as noisy
-    capture has: a rate is not extrapolated from a glitch).  At gimbal lock only ``a + σc`` (σ = ±1) is defined: the decomposition warns
+    capture has: a rate is not extrapolated from a glitch).  At gimbal lock only ``a + σc``
+    (σ = ±1) is defined: the decomposition warns
     (:class:`~humocap.errors.GimbalLockWarning`), and the frame takes the split nearest that
     prediction, so a lerp of Euler angles through gimbal lock comes back exactly.
 

@@ -40,9 +40,10 @@ import tempfile
 import threading
 import time
 import weakref
+from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Hashable, Iterable, Literal
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -165,7 +166,7 @@ class _Autosaver:
         self._thread.join(timeout=30)
 
 
-_OPEN: "weakref.WeakSet[PoseSession]" = weakref.WeakSet()
+_OPEN: weakref.WeakSet[PoseSession] = weakref.WeakSet()
 
 
 @atexit.register
@@ -179,7 +180,7 @@ def _save_open_sessions() -> None:
             _report_at_exit(session, exc)
 
 
-def _report_at_exit(session: "PoseSession", exc: BaseException) -> None:
+def _report_at_exit(session: PoseSession, exc: BaseException) -> None:
     n = session.unsaved_changes
     lines = [f"humocap: AUTOSAVE FAILED: {n} unsaved change{'' if n == 1 else 's'} to the key frames of "
              f"{session.path} {'were' if n != 1 else 'was'} NOT written to it: {type(exc).__name__}: {exc}"]
@@ -249,7 +250,7 @@ class PoseSession:
         _OPEN.add(self)
 
     @classmethod
-    def open(cls, path: str | os.PathLike, **kwargs) -> "PoseSession":
+    def open(cls, path: str | os.PathLike, **kwargs) -> PoseSession:
         """A session on the key file ``path`` (read and validated), watching it for other writers."""
         keys, stamp = keyframes.load_stamped(path)
         return cls(keys, path, stamp=stamp, **kwargs)

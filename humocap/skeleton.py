@@ -29,7 +29,6 @@ import numpy.typing as npt
 
 from ._validation import check_array, check_quat
 from .errors import HumocapError
-from . import _quat
 from .rotations import EULER_ORDERS
 
 __all__ = ["Skeleton", "forward_kinematics", "HUMANOID_JOINTS"]
@@ -69,7 +68,8 @@ _WINTER = {
 
 # Joint limits of the built-in humanoid, degrees, per Euler angle of order XYZ (left side;
 # the right side is mirrored).  Signs follow the rest pose: +x bends a knee (shank back),
-# -x bends a hip or an elbow (limb forward), +z raises the left arm or leg sideways.  Generous ranges of motion: they flag poses that are
+# -x bends a hip or an elbow (limb forward), +z raises the left arm or leg sideways.
+# Generous ranges of motion: they flag poses that are
 # anatomically implausible, they do not block the sliders.
 _LIMITS_DEG = {
     "HumanoidRoot": ((-np.inf, np.inf),) * 3,  # the whole body may face any way
@@ -171,7 +171,8 @@ class Skeleton:
         first_child = {}
         for i in range(n - 1, 0, -1):
             first_child[int(parents[i])] = i
-        starts = np.zeros((n, 3)) if self.segment_starts is None else check_array(self.segment_starts, "segment_starts", 3)
+        starts = (np.zeros((n, 3)) if self.segment_starts is None
+                  else check_array(self.segment_starts, "segment_starts", 3))
         if self.segment_ends is None:
             ends = np.array([offsets[first_child[i]] if i in first_child else np.zeros(3) for i in range(n)])
         else:
@@ -213,7 +214,7 @@ class Skeleton:
 
     # --------------------------------------------------------------- construction
     @classmethod
-    def humanoid(cls, height: float = 1.75) -> "Skeleton":
+    def humanoid(cls, height: float = 1.75) -> Skeleton:
         """The built-in H-Anim humanoid: HumanoidRoot (6 DOF) + 15 joints × 3 DOF.
 
         Joints: HumanoidRoot; sacroiliac, l/r hip, knee, ankle; vl5, skullbase,
@@ -424,7 +425,7 @@ class Skeleton:
 
     # --------------------------------------------------------------- sizing
     def resized(self, height: float | None = None, lengths: dict[str, float] | None = None,
-                symmetric: bool | None = None) -> "Skeleton":
+                symmetric: bool | None = None) -> Skeleton:
         """A copy with a new overall height and/or new segment lengths.
 
         Parameters

@@ -5,7 +5,8 @@ Reads commands on stdin, one per line, and answers on stdout:
 * ``fork MODE PATH`` -> ``pid N``; the child opens ``PATH`` with a :class:`PoseSession`,
   edits frame 0's l_elbow back and forth and writes after each edit until it is killed,
   printing ``ready N`` after its first write (so that even on a loaded machine the
-  kills land among writes, and the file has changed at least once): MODE ``autosave`` writes on the session's autosave thread
+  kills land among writes, and the file has changed at least once): MODE ``autosave`` writes on
+  the session's autosave thread
   (edit, then ``flush()``), MODE ``save`` with ``save()`` on its own thread (no autosave),
   MODE ``plain`` makes the same edits on a loaded ``KeyframeSet`` and saves it.
 * ``reap N`` -> ``reaped N STATUS`` once child N has ended (the test kills it).

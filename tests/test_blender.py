@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_gltf import GltfFile, cmu_walk, humanoid_keys, node_positions, stretch_motion
 
 from humocap import Motion, Skeleton
 from humocap.io import bvh, gltf
-from test_gltf import GltfFile, cmu_walk, humanoid_keys, node_positions, stretch_motion
 
 SCRIPT = Path(__file__).resolve().parent / "blender" / "sample_motion.py"
 INSTALL = "apt-get install -y blender python3-numpy"

@@ -15,17 +15,17 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import humocap.motion
+import bvh_reference  # tests/ is on sys.path (pytest's rootdir-relative import)
 import numpy as np
 import pytest
+from conftest import time_limit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import bvh_reference  # tests/ is on sys.path (pytest's rootdir-relative import)
+import humocap.motion
 from humocap import FileFormatError, HumocapError, Motion, Skeleton, forward_kinematics
 from humocap.io import bvh
 from humocap.rotations import quat_angle, quat_from_euler
-from conftest import time_limit
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh"
 
@@ -52,7 +52,7 @@ def data_file(name: str) -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def read_real(name: str) -> bvh.BvhFile:
     return bvh.read(data_file(name), up_axis=REAL[name][0])
 
@@ -125,7 +125,7 @@ class J:
     name: str
     offset: tuple[float, float, float]
     channels: tuple[str, ...]
-    children: list["J"] = field(default_factory=list)
+    children: list[J] = field(default_factory=list)
     end_site: tuple[float, float, float] | None = None
 
     def walk(self):
@@ -697,7 +697,7 @@ GARBAGE = ["", "{", "}", "nan", "inf", "-1e999", "1e308", "JOINT", "End", "Site"
            "1.2.3", "Xrotation", "Xposition", "\x00", "\u00e9", "1_0", "\uff11"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def fuzz_bases() -> tuple[list[str], ...]:
     """Real files, the long ones cut to their hierarchy and 20 frames (fast to load)."""
     bases = []

@@ -26,8 +26,14 @@ def test_public_api_names():
     for name in ("Skeleton", "Pose", "Motion", "KeyframeSet", "forward_kinematics"):
         assert hasattr(humocap, name)
     from humocap.interpolation import METHODS, angular_speed, interpolate_rotations, nlerp, slerp  # noqa: F401
-    from humocap.rotations import (euler_from_quat, quat_angle, quat_apply, quat_from_axis_angle,  # noqa: F401
-                                   quat_from_euler, quat_multiply)
+    from humocap.rotations import (  # noqa: F401
+        euler_from_quat,
+        quat_angle,
+        quat_apply,
+        quat_from_axis_angle,
+        quat_from_euler,
+        quat_multiply,
+    )
     assert METHODS == ("euler", "axis_angle", "nlerp", "slerp", "spline")
 
 

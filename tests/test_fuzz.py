@@ -17,10 +17,10 @@ import signal
 import time
 from pathlib import Path
 
+import fuzzing
 import numpy as np
 import pytest
 
-import fuzzing
 from humocap.errors import FileFormatError, HumocapError
 
 #: Mutants per importer here (CI); the benchmark runs more.

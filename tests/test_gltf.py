@@ -64,7 +64,7 @@ def stretch_motion() -> Motion:
     return Motion(root, rot, 24.0, sk, offsets)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def cmu_walk() -> tuple[Skeleton, Motion]:
     path = DATA / "cmu_131_01_walk.bvh"
     if not path.is_file():

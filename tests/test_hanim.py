@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, assert_quat_equal, random_quats
+from conftest import SHARED_DATA, assert_quat_equal, random_quats, time_limit
 from scipy.spatial.transform import Rotation, Slerp
 
 from humocap import (
@@ -38,7 +38,6 @@ from humocap import (
 )
 from humocap.io import bvh, hanim
 from humocap.rotations import quat_from_axis_angle, quat_multiply
-from conftest import time_limit
 
 DATA = SHARED_DATA / "hanim"
 LOA1 = "LOA1_WalkAnimation.x3d"
@@ -374,7 +373,7 @@ def test_segment_capsules_reach_the_skeletons_segment_ends(tmp_path):
     scene = read_scene(path)
     assert not any(n.type == "TimeSensor" for n in scene.nodes) and not scene.routes
     rest, _ = forward_kinematics(SK, SK.offsets[0], np.tile([1.0, 0, 0, 0], (len(SK), 1)))
-    for j, name in enumerate(SK.joint_names):
+    for j, _name in enumerate(SK.joint_names):
         if SK.segment_radii[j] == 0:
             continue
         seg = scene.defs["hanim_" + SK.segment_names[j]]
@@ -1033,7 +1032,8 @@ GARBAGE = ["", "nan", "NaN", "inf", "-1e999", "1e308", "1e308 1e308 1e308 1e308"
            "1_0", "\uff11", "true", "'", "1 " * 3000, "-0", "0x10", "1e20 1e20 1e20"]
 ATTRIBUTE = re.compile(r"""(\w+)=(?:'[^']*'|"[^"]*")""")
 NUMBER = re.compile(r"[-+]?\d*\.?\d+(?:[eE][-+]?\d+)?")
-INSERTS = ["key='1e308 2e308'", "cycleInterval='1e300'", "<", "&", "]]>", "<!ENTITY a 'b'>", "\x00", "<X3D>", "</Scene>", "<!DOCTYPE X3D []>",
+INSERTS = ["key='1e308 2e308'", "cycleInterval='1e300'", "<", "&", "]]>", "<!ENTITY a 'b'>", "\x00", "<X3D>",
+           "</Scene>", "<!DOCTYPE X3D []>",
            "<ROUTE fromNode='TIMER' fromField='fraction_changed' toNode='L_HIP_ANIMATOR' toField='set_fraction'/>"]
 
 

@@ -4,16 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_quat_equal, quats, random_quats, unit_t
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.spatial.transform import RotationSpline, Slerp
 
 from humocap import HumocapError
-from humocap.interpolation import (METHODS, angular_speed, interpolate_rotations, nlerp, path_length,
-                                   slerp)
-from humocap.rotations import (quat_angle, quat_from_axis_angle, quat_from_euler, quat_from_rotation,
-                               rotation_from_quat, rotvec_from_quat)
-from conftest import assert_quat_equal, quats, random_quats, unit_t
+from humocap.interpolation import METHODS, angular_speed, interpolate_rotations, nlerp, path_length, slerp
+from humocap.rotations import (
+    quat_angle,
+    quat_from_axis_angle,
+    quat_from_euler,
+    quat_from_rotation,
+    rotation_from_quat,
+    rotvec_from_quat,
+)
 
 Z = [0.0, 0.0, 1.0]
 

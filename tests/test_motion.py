@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import assert_quat_equal, random_quats
 
 from humocap import HumocapError, KeyframeSet, Motion, Pose, Skeleton
 from humocap.interpolation import METHODS
 from humocap.rotations import quat_angle, quat_from_axis_angle, quat_from_euler
-from conftest import assert_quat_equal, random_quats
 
 
 @pytest.fixture

@@ -102,7 +102,7 @@ def test_suggest_keys_needs_fewer_keys_than_uniform_spacing_for_the_same_bound(o
     rows = re.findall(r"advice (\S+) (\w+) 5 deg: suggested (\d+) keys \(longest gap (\d+)\), "
                       rf"uniform (\d+) keys \(N=(\d+)\); uniform with (\d+) keys: worst {NUM} deg", out)
     assert len(rows) == 50
-    for clip, method, k, gap, u, every, same, worst in rows:
+    for clip, method, k, _gap, u, _every, same, worst in rows:
         assert int(k) < int(u), (clip, method)
         assert int(same) <= int(k)
         if method == "slerp":

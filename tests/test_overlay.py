@@ -349,7 +349,8 @@ def test_export_refuses_bad_arguments_before_any_work(real_clip, walk, camera, t
         ((real_clip, walk, camera, target), {"view": "wire"}, r"view: expected one of \('skeleton', 'mesh'\)"),
         ((real_clip, walk, camera, target), {"opacity": 2}, r"opacity: expected a number in \[0, 1\]"),
         ((real_clip, walk, camera, target), {"progress": "yes"}, "progress: expected a callable"),
-        ((real_clip, walk_motion(n_frames=12), camera, target), {}, r"motion: expected one pose per frame .*\(30\), got 12"),
+        ((real_clip, walk_motion(n_frames=12), camera, target), {},
+         r"motion: expected one pose per frame .*\(30\), got 12"),
         ((real_clip, "walk", camera, target), {}, "motion: expected a Motion, got str"),
         ((real_clip, walk, camera.to_dict(), target), {}, "camera: expected a Camera, got dict"),
     ]

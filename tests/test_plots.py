@@ -19,8 +19,13 @@ import pytest  # noqa: E402
 import humocap.plots as hp  # noqa: E402
 from humocap import HumocapError, KeyframeSet, Pose, Skeleton  # noqa: E402
 from humocap.interpolation import METHODS  # noqa: E402
-from humocap.rotations import continuous_euler  # noqa: E402
-from humocap.rotations import EULER_ORDERS, quat_angle, quat_from_axis_angle, quat_from_euler  # noqa: E402
+from humocap.rotations import (  # noqa: E402
+    EULER_ORDERS,
+    continuous_euler,  # noqa: E402
+    quat_angle,
+    quat_from_axis_angle,
+    quat_from_euler,
+)
 from humocap.study import ClipResult, ClipStudy, MethodResult, StudyResult  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,8 +12,8 @@ import functools
 
 import numpy as np
 import pytest
-
 from conftest import SHARED_DATA, assert_quat_equal
+
 from humocap import HumocapError, Motion, Skeleton, forward_kinematics
 from humocap.io import bvh
 from humocap.retarget import FAMILIES, guess_family, guess_mapping, keys_from_motion, retarget

@@ -6,15 +6,15 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import assert_quat_equal, quat_angle_np, quats, random_quats
 from hypothesis import given
 from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from humocap import HumocapError
-from humocap.errors import GimbalLockWarning
-from hypothesis.extra.numpy import arrays
 from humocap import rotations as R
-from conftest import assert_quat_equal, quat_angle_np, quats, random_quats
+from humocap.errors import GimbalLockWarning
 
 
 def scipy_rot(q):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import random_quats
 from scipy.spatial.transform import Rotation
 
 from humocap import HumocapError, Skeleton, forward_kinematics
 from humocap.rotations import quat_from_axis_angle, quat_from_euler
-from conftest import random_quats
 
 H = 1.75
 JOINTS = ["HumanoidRoot", "sacroiliac", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle",

@@ -10,14 +10,14 @@ import csv
 import warnings
 from pathlib import Path
 
-import humocap.motion
 import numpy as np
 import pytest
+from test_gltf import cmu_walk, humanoid_keys, stretch_motion
 
+import humocap.motion
 from humocap import FileFormatError, HumocapError, Motion, Skeleton
 from humocap.io import table
 from humocap.rotations import euler_from_quat, quat_from_axis_angle, quat_from_euler
-from test_gltf import cmu_walk, humanoid_keys, stretch_motion
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -272,7 +272,6 @@ def test_a_folder_is_a_file_format_error(tmp_path):
 
 def test_rows_beyond_the_frame_limit_are_refused_while_reading(tmp_path, monkeypatch):
     """frames × joints × 32 bytes ≤ bvh.MAX_MOTION_BYTES: the limit is named, with the line."""
-    from humocap.io import bvh
     motion = small_motion(n=5)
     path = tmp_path / "m.csv"
     table.save_csv(path, motion)

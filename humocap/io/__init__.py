@@ -1,1 +1,4 @@
-"""File formats: key frames (:mod:`~humocap.io.keyframes`, JSON), motion capture (:mod:`~humocap.io.bvh`), glTF 2.0 (:mod:`~humocap.io.gltf`), CSV tables (:mod:`~humocap.io.table`), H-Anim X3D/VRML (:mod:`~humocap.io.hanim`); atomic writes in :mod:`~humocap.io.files`."""
+"""File formats: key frames (:mod:`~humocap.io.keyframes`, JSON), motion capture
+(:mod:`~humocap.io.bvh`), glTF 2.0 (:mod:`~humocap.io.gltf`), CSV tables
+(:mod:`~humocap.io.table`), H-Anim X3D/VRML (:mod:`~humocap.io.hanim`); atomic writes and
+file stamps in :mod:`~humocap.io.files`."""

@@ -70,18 +70,18 @@ class FileStamp:
     sha256: str
 
     @classmethod
-    def of_bytes(cls, data: bytes, mtime_ns: int) -> "FileStamp":
+    def of_bytes(cls, data: bytes, mtime_ns: int) -> FileStamp:
         return cls(int(mtime_ns), len(data), hashlib.sha256(data).hexdigest())
 
     @classmethod
-    def of(cls, path: str | os.PathLike) -> "FileStamp | None":
+    def of(cls, path: str | os.PathLike) -> FileStamp | None:
         """The stamp of the file at ``path`` now, or None if there is no file."""
         try:
             return read_stamped(path, clean=False)[1]
         except FileNotFoundError:
             return None
 
-    def same_content(self, other: "FileStamp | None") -> bool:
+    def same_content(self, other: FileStamp | None) -> bool:
         return other is not None and (self.size, self.sha256) == (other.size, other.sha256)
 
     def describe(self) -> str:

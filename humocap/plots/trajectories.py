@@ -30,12 +30,12 @@ from itertools import pairwise
 import numpy as np
 import numpy.typing as npt
 
+from .. import _quat
 from .._validation import check_quat
 from ..errors import HumocapError
 from ..interpolation import METHODS, angular_speed
 from ..motion import KeyframeSet, Motion
-from .. import _quat
-from ..rotations import continuous_euler, euler_from_quat, quat_angle
+from ..rotations import continuous_euler, quat_angle
 from ..skeleton import Skeleton
 
 __all__ = [

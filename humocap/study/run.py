@@ -49,11 +49,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _quat
 from ..advice import rebuild, rebuild_rotations, suggest_keys, uniform_keys
 from ..errors import HumocapError
 from ..interpolation import METHODS, interpolate_rotations
 from ..motion import Motion
-from .. import _quat
 from ..skeleton import Skeleton, forward_kinematics
 
 __all__ = [

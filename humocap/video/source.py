@@ -27,7 +27,7 @@ from .cache import CacheInfo, FrameCache
 from .count import CountInfo
 from .decode import ImageFolder, VideoFile, check_fps, range_error
 from .image import check_size, resize
-from .proxy import Proxy, ProgressCallback, ProxyInfo, check_callback, default_proxy_mb
+from .proxy import ProgressCallback, Proxy, ProxyInfo, check_callback, default_proxy_mb
 from .threads import pipelined
 
 __all__ = ["FrameIndexError", "VideoSource"]
@@ -141,7 +141,8 @@ class VideoSource:
     own decoder reads the video once from start to end (4-10 ms per 1280x720 frame) and
     stores every frame JPEG-encoded (about 120 KB per 1280x720 frame at quality 90) in a
     temporary file, keeping the most recently used ones in memory up to `proxy_mb`;
-    ``preview(i)`` then reads and decodes one JPEG (2-3 ms) instead of seeking.  The thread runs at a lower priority (on Linux) so that
+    ``preview(i)`` then reads and decodes one JPEG (2-3 ms) instead of seeking.  The thread
+    runs at a lower priority (on Linux) so that
     interactive ``frame()`` calls come first, and stops when the source is closed.
     An image folder needs no proxy: its ``preview`` is ``frame``.
 

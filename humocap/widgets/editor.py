@@ -32,9 +32,9 @@ import os
 import threading
 import time
 import warnings
+from collections.abc import Callable
 from html import escape
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -47,10 +47,10 @@ from .._worker import RenderWorker
 from ..camera import Camera
 from ..errors import HumocapError
 from ..interpolation import METHODS
-from ..motion import KeyframeSet
-from ..overlay import draw_pose, encode_jpeg, export_overlay
 from ..io.files import FileStamp
 from ..io.keyframes import load_stamped
+from ..motion import KeyframeSet
+from ..overlay import draw_pose, encode_jpeg, export_overlay
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
@@ -164,7 +164,7 @@ class PoseEditor:
         self._restore_suggestions(state.get("suggested"))
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
-        from ..render import HumanoidScene   # PyVista: loaded with the first editor
+        from ..render import HumanoidScene  # PyVista: loaded with the first editor
         cam = self.display_camera
         self._worker = RenderWorker(lambda: HumanoidScene(self.skeleton, cam))
         start = state.get("frame", 0)
@@ -283,7 +283,7 @@ class PoseEditor:
         groups = _groups(sk)
         self.sliders: dict[str, W.FloatSlider] = {}
         boxes = []
-        for group, joints in groups.items():
+        for joints in groups.values():
             rows = []
             for name in joints:
                 j = sk.index(name)
@@ -784,7 +784,7 @@ class PoseEditor:
 
     def view_3d(self):
         """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth."""
-        from ..view3d import interactive_view   # trame, anywidget: loaded on first use
+        from ..view3d import interactive_view  # trame, anywidget: loaded on first use
         pose = self.session.pose
         _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
         return interactive_view(self.skeleton, tf, camera=self.camera)

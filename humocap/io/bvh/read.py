@@ -18,7 +18,6 @@ from ...errors import FileFormatError, HumocapError
 from ...motion import MAX_MOTION_BYTES, MAX_VALUE, Motion, frame_limit
 from ...rotations import quat_from_euler
 from ...skeleton import Skeleton
-
 from .names import CHANNEL_NAMES, MAX_JOINTS, NICE_FPS, ROTATION_CHANNELS, UNIT_GUESSES
 
 __all__ = ["BvhFile", "BvhInfo", "load", "read"]

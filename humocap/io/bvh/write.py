@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ...errors import HumocapError
+from ...errors import GimbalLockWarning, HumocapError
 from ...motion import Motion
-from ...errors import GimbalLockWarning
 from ...rotations import euler_from_quat
 from ...skeleton import Skeleton
 from ..files import atomic_write_text
-
 from .names import CHANNEL_NAMES, ROTATION_CHANNELS
 
 __all__ = ["save", "unwrapped_angles"]

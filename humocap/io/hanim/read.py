@@ -113,7 +113,8 @@ def _parse_xml(path: str) -> _El:
     Parsed by expat with no entity expansion: a DOCTYPE with an internal subset, an
     ENTITY declaration or a reference to an undefined entity is refused.
     """
-    fail = lambda msg, line=None: FileFormatError(path, msg, line=line)
+    def fail(msg, line=None):
+        return FileFormatError(path, msg, line=line)
     try:
         data = Path(path).read_bytes()
     except FileNotFoundError:

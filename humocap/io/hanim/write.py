@@ -60,9 +60,9 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from ... import _quat
 from ..._version import __version__
 from ...errors import HumocapError
-from ... import _quat
 from ...interpolation import METHODS
 from ...motion import KeyframeSet, Motion
 from ...rotations import axis_angle_from_quat
@@ -410,7 +410,8 @@ def _x3d_text(scene: _Scene) -> str:
             "xmlns:xsd='http://www.w3.org/2001/XMLSchema-instance' "
             f"xsd:noNamespaceSchemaLocation='https://www.web3d.org/specifications/x3d-{X3D_VERSION}.xsd'>"),
            "  <head>", "    <component level='1' name='H-Anim'/>"]
-    attr = lambda s: escape(s, {"'": "&apos;", "\n": "&#10;"})
+    def attr(s):
+        return escape(s, {"'": "&apos;", "\n": "&#10;"})
     out += [f"    <meta content='{attr(c)}' name='{n}'/>"
             for n, c in (("title", scene.title), ("generator", f"humocap {__version__}"))]
     out += ["  </head>", "  <Scene>"]
