@@ -2,15 +2,32 @@
 # Set up humocap on a fresh Debian/Ubuntu machine: the system libraries it needs and a
 # virtual environment in .venv with humocap installed in editable mode.
 #
-#   bash scripts/setup.sh          # the app: humocap + video, rendering, notebook extras
-#   bash scripts/setup.sh --test   # the above + everything the test suite needs
+#   bash scripts/setup.sh                   # the app: humocap + video, rendering, notebook extras
+#   bash scripts/setup.sh --test            # the above + everything the test suite needs
+#   bash scripts/setup.sh --latest [--test] # the newest versions pyproject.toml's bounds allow
+#
+# By default the Python packages come from the lock for this Python, exactly as tested:
+# requirements/app-py3.X.lock (or test-py3.X.lock with --test), installed with
+# `pip install --require-hashes` (every file checked against its sha256), then humocap itself
+# with `pip install -e . --no-deps`. --latest resolves afresh with pip from the bounds in
+# pyproject.toml instead (what `pip install humocap[...]` would give today); so does a Python
+# that has no lock (with a warning). scripts/update-lock.sh moves the locks forward.
+# .venv/installed.txt lists what was installed (pip freeze).
 #
 # Needs only the package registries (Debian, PyPI). Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 mode=app
-[[ "${1:-}" == "--test" ]] && mode=test
+latest=0
+for arg in "$@"; do
+  case "$arg" in
+    --test) mode=test ;;
+    --latest) latest=1 ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    *) echo "setup: unknown option $arg (options: --test, --latest)" >&2; exit 2 ;;
+  esac
+done
 
 # Off-screen OpenGL for PyVista/VTK through EGL (Mesa llvmpipe; no display, no GPU).
 apt_pkgs=(libegl1 libgl1-mesa-dri libglib2.0-0)
@@ -31,14 +48,50 @@ if ((${#missing[@]})); then
   $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
+pyver=$(python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+if ! python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+  echo "setup: humocap needs Python >= 3.11 (python3 is $pyver)" >&2
+  exit 1
+fi
 python3 -m venv .venv
 extra=all
-[[ $mode == test ]] && extra=test
-echo "setup: installing humocap[$extra] into .venv"
-# (this machine's pip config lists local wheel folders that may not exist: drop that noise)
-.venv/bin/python -m pip install -q -e ".[$extra]" 2>&1 | { grep -v "^WARNING: Location" || true; }
+lock_name=app
+[[ $mode == test ]] && { extra=test; lock_name=test; }
+lock=requirements/$lock_name-py$pyver.lock
+if ((latest == 0)) && [[ ! -f $lock ]]; then
+  echo "setup: WARNING: no lock for Python $pyver ($(ls requirements/*.lock 2>/dev/null | tr '\n' ' '))"
+  echo "setup: WARNING: resolving from pyproject.toml's bounds instead, as --latest would (untested versions)"
+  latest=1
+fi
+
+# (this machine's pip config may list local wheel folders that do not exist: drop that noise)
+quiet_pip() { .venv/bin/python -m pip "$@" 2>&1 | { grep -v "^WARNING: Location" || true; }; return "${PIPESTATUS[0]}"; }
+if ((latest)); then
+  echo "setup: installing humocap[$extra] into .venv, newest versions within pyproject.toml's bounds"
+  quiet_pip install -q --upgrade --upgrade-strategy eager -e ".[$extra]"
+else
+  echo "setup: installing $lock into .venv (hash-checked), then humocap (editable, no deps)"
+  quiet_pip install -q --require-hashes -r "$lock"
+  quiet_pip install -q --no-deps -e .
+fi
+.venv/bin/python -m pip freeze --exclude-editable > .venv/installed.txt 2>/dev/null
+if ((latest == 0)); then
+  # the venv must hold what the lock says: a leftover of an older --latest run is reported
+  .venv/bin/python - "$lock" <<'EOF'
+import re, sys
+want = {m[1].lower().replace("_", "-"): m[2] for m in re.finditer(r"^([A-Za-z0-9._-]+)==(\S+)", open(sys.argv[1]).read(), re.M)}
+have = {m[1].lower().replace("_", "-"): m[2] for m in re.finditer(r"^([A-Za-z0-9._-]+)==(\S+)", open(".venv/installed.txt").read(), re.M)}
+wrong = [f"{n} {have.get(n)} (lock: {v})" for n, v in want.items() if have.get(n) != v]
+extra = sorted(set(have) - set(want) - {"pip", "setuptools", "wheel"})
+if wrong:
+    sys.exit("setup: .venv does not match the lock: " + ", ".join(wrong))
+if extra:
+    print("setup: note: .venv also holds packages outside the lock (from an earlier run): " + " ".join(extra))
+EOF
+fi
 if [[ $mode == test ]]; then
   echo "setup: installing the glTF validator (npm, tests/package-lock.json)"
   npm ci --prefix tests --no-audit --no-fund --loglevel=error >/dev/null
 fi
 .venv/bin/python -c "import humocap; print('setup: humocap', humocap.__version__, 'ready')"
+.venv/bin/python -m humocap.doctor --versions | sed 's/^/setup: /'

@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Move the pinned versions forward on purpose: re-resolve requirements/*.lock from the bounds
+# in pyproject.toml, install the new test lock into .venv and run the whole test suite.
+#
+#   bash scripts/update-lock.sh                      # newest versions within the bounds, all packages
+#   bash scripts/update-lock.sh --package trame      # move only these packages (repeatable); keep the rest
+#   bash scripts/update-lock.sh --no-test            # write the locks only
+#
+# The locks: requirements/{app,test}-py3.X.lock, one pair per Python minor version that
+# pyproject.toml allows (3.11-3.14), for Linux x86_64 (manylinux_2_28, glibc >= 2.28), with
+# the sha256 of every file, so `pip install --require-hashes` installs exactly what was
+# resolved. scripts/setup.sh installs the one for the Python it runs on. The suite runs here
+# on this machine's Python only; the README says which one is tested.
+#
+# The resolver is uv's `uv pip compile`, installed from PyPI by pip (a pinned version, into a
+# temporary venv that is removed afterwards). It reads PyPI only, never a local pip config.
+# After it ran: look at `git diff requirements/`, commit the locks and the README's "versions
+# tested" line together with whatever the new versions needed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+UV_VERSION=0.13.15
+PYTHONS=(3.11 3.12 3.13 3.14)
+PLATFORM=x86_64-manylinux_2_28
+
+run_tests=1
+upgrade=(--upgrade)
+packages=()
+while (($#)); do
+  case "$1" in
+    --no-test) run_tests=0 ;;
+    --package) shift; packages+=(--upgrade-package "${1:?--package needs a name}") ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    *) echo "update-lock: unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+  shift
+done
+((${#packages[@]})) && upgrade=("${packages[@]}")
+
+tools=$(mktemp -d "${TMPDIR:-/tmp}/humocap-lock-tools.XXXXXX")
+trap 'rm -rf "$tools"' EXIT
+echo "update-lock: installing uv $UV_VERSION from PyPI into $tools"
+python3 -m venv "$tools"
+"$tools/bin/python" -m pip install -q "uv==$UV_VERSION" 2>&1 | { grep -v "^WARNING: Location" || true; }
+
+mkdir -p requirements
+for py in "${PYTHONS[@]}"; do
+  for extra in app test; do
+    group=$extra
+    [[ $extra == app ]] && group=all
+    out=requirements/$extra-py$py.lock
+    echo "update-lock: $out (humocap[$group], CPython $py, $PLATFORM)"
+    "$tools/bin/uv" pip compile pyproject.toml --extra "$group" "${upgrade[@]}" \
+      --python-version "$py" --python-platform "$PLATFORM" --generate-hashes \
+      --index-url https://pypi.org/simple --no-config --quiet \
+      --custom-compile-command "bash scripts/update-lock.sh" -o "$out"
+  done
+done
+git --no-pager diff --stat -- requirements/ || true
+
+if ((run_tests)); then
+  echo "update-lock: installing the new test lock and running the whole suite"
+  bash scripts/setup.sh --test
+  .venv/bin/python -m pytest
+fi
