@@ -142,7 +142,7 @@ def version_checks() -> list[Check]:
     """Python, humocap and each library: installed version, declared bounds, tested lock."""
     out = []
     py = ".".join(map(str, sys.version_info[:3]))
-    if sys.version_info < (3, 11):
+    if sys.version_info < (3, 11):  # noqa: UP036 - a clone may be run by an older python3
         out.append(Check("python", "fail", f"{py} ({sys.executable})",
                          "humocap needs Python >= 3.11: make the venv with a newer python3 "
                          "(bash scripts/setup.sh)"))

@@ -95,6 +95,30 @@ def start_jupyterlab(tmp_path_factory: pytest.TempPathFactory):
         lab.stop()
 
 
+@pytest.fixture(scope="module", params=harness.COMMS_SETTINGS, ids=lambda v: f"comms={v}")
+def comms(request: pytest.FixtureRequest) -> str:
+    """JupyterLab's ``commsOverSubshells`` for this run: every browser test runs once with
+    each value of :data:`harness.COMMS_SETTINGS` (set explicitly, never JupyterLab's default)."""
+    return request.param
+
+
+@pytest.fixture(scope="module")
+def lab_for(start_jupyterlab, comms: str):
+    """``lab_for(*notebooks)``: a server with ``commsOverSubshells`` set to :func:`comms`'s
+    value, stopped when the tests of this value are done (so that two servers and their
+    kernels never run at once)."""
+    started: list[harness.JupyterLab] = []
+
+    def start(*notebooks: Path) -> harness.JupyterLab:
+        lab = start_jupyterlab(*notebooks, settings=harness.comms_settings(comms))
+        started.append(lab)
+        return lab
+
+    yield start
+    for lab in started:
+        lab.stop()
+
+
 @pytest.fixture
 def browser_context(playwright, tmp_path: Path):
     """A headless Chromium with a brand-new profile; closed (process ended) afterwards."""

@@ -21,13 +21,21 @@ and Chromium is started with the flags that keep it off the network.
 Every wait has a timeout and raises :class:`HarnessError` with what it saw (cell prompts,
 kernel status, error outputs) so that a failure in CI says what went wrong.
 
-Why JupyterLab, not nbclient: JupyterLab 4.6 + ipykernel 7 send widget comm messages to a
-kernel *subshell* (setting ``commsOverSubshells``, default ``perCommTarget``), so ``observe``
-and ``on_click`` callbacks run on a subshell thread -- or on the main thread: ipykernel 7
-routes a comm's next message to the loop that last sent on that comm, so e.g. the first
-slider move after the cell ran is handled on the main thread and the following ones on the
-subshell, and a button whose callback sends nothing stays on the main thread. Only a real
-front end exercises that, and this harness leaves the setting at its default.
+Why JupyterLab, not nbclient: where a widget callback (``observe``, ``on_click``) runs
+depends on the front end. JupyterLab's setting ``commsOverSubshells`` (plugin
+``@jupyterlab/apputils-extension:kernels-settings``) decides it with ipykernel 7:
+
+* ``"disabled"`` (JupyterLab 4.7's default): comm messages go to the main shell, so callbacks
+  run on the kernel's main thread, one at a time, and wait while a cell runs;
+* ``"perCommTarget"`` (4.6's default) or ``"perComm"``: they go to a kernel *subshell*, so
+  callbacks run on a subshell thread, alongside a running cell -- or on the main thread:
+  ipykernel 7 routes a comm's next message to the loop that last sent on that comm, so e.g.
+  the first slider move after the cell ran is handled on the main thread and the following
+  ones on the subshell, and a button whose callback sends nothing stays on the main thread.
+
+Only a real front end exercises that. The tests never rely on JupyterLab's default: they set
+the value explicitly (:func:`comms_settings`, :data:`COMMS_SETTINGS`) and run both ways, and
+:func:`comms_over_subshells` reads back what the page actually uses.
 """
 
 from __future__ import annotations
@@ -72,14 +80,30 @@ CHROMIUM_ARGS = [
     "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1, EXCLUDE localhost",
 ]
 
-#: JupyterLab user settings written for the run (the real defaults otherwise, on purpose,
-#: commsOverSubshells included): no news/update toast (it would also ask to go online), no
-#: extension manager, no autosave (a reload must find the notebook exactly as it was on disk).
+#: JupyterLab user settings written for every run (the real defaults otherwise): no
+#: news/update toast (it would also ask to go online), no extension manager, no autosave (a
+#: reload must find the notebook exactly as it was on disk). ``commsOverSubshells`` is set
+#: by each test through :func:`comms_settings`.
 LAB_SETTINGS: dict[str, dict[str, Any]] = {
     "@jupyterlab/apputils-extension/notification": {"fetchNews": "false", "checkForUpdates": False},
     "@jupyterlab/extensionmanager-extension/plugin": {"enabled": False},
     "@jupyterlab/docmanager-extension/plugin": {"autosave": False},
 }
+
+#: The plugin that holds ``commsOverSubshells`` (its settings file: ``<id with / for :>.jupyterlab-settings``).
+KERNELS_PLUGIN = "@jupyterlab/apputils-extension:kernels-settings"
+
+#: The values of ``commsOverSubshells`` every browser test runs with: off (JupyterLab 4.7's
+#: default: callbacks on the kernel's main thread) and on (4.6's default: on a subshell thread).
+COMMS_SETTINGS = ("disabled", "perCommTarget")
+
+
+def comms_settings(value: str) -> dict[str, dict[str, Any]]:
+    """The ``settings`` for :meth:`JupyterLab.start` that set ``commsOverSubshells`` to ``value``."""
+    if value not in ("disabled", "perComm", "perCommTarget"):
+        raise ValueError(f"commsOverSubshells: expected 'disabled', 'perComm' or 'perCommTarget', not {value!r}")
+    return {KERNELS_PLUGIN.replace(":", "/"): {"commsOverSubshells": value}}
+
 
 #: Installed in every page before JupyterLab's own scripts (``add_init_script``): it records
 #: each keydown and each <img> load with performance.now(), and hashes blob: images (the way
@@ -151,6 +175,13 @@ class JupyterLab:
     process: subprocess.Popen
     log_path: Path
     argv: list[str] = field(default_factory=list)
+    #: the user settings written for it (plugin path -> values)
+    settings: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def comms(self) -> str | None:
+        """The ``commsOverSubshells`` value written for this server (None: JupyterLab's default)."""
+        return self.settings.get(KERNELS_PLUGIN.replace(":", "/"), {}).get("commsOverSubshells")
 
     @property
     def url(self) -> str:
@@ -200,9 +231,8 @@ class JupyterLab:
               settings: dict[str, dict[str, Any]] | None = None) -> JupyterLab:
         """Start the server and return once ``/api/status`` answers.
 
-        ``settings`` is merged over :data:`LAB_SETTINGS` (plugin id -> user settings), e.g.
-        ``{"@jupyterlab/apputils-extension/kernels-settings": {"commsOverSubshells":
-        "disabled"}}`` to compare a run without subshells.
+        ``settings`` is merged over :data:`LAB_SETTINGS` (plugin id, with ``/`` for ``:``
+        -> user settings), e.g. :func:`comms_settings` ``("disabled")``.
         """
         root_dir, work_dir = Path(root_dir).resolve(), Path(work_dir).resolve()
         all_settings = {**LAB_SETTINGS, **(settings or {})}
@@ -230,7 +260,7 @@ class JupyterLab:
                                     stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                                     preexec_fn=_die_with_parent)
             log.close()
-            lab = cls(root_dir, work_dir, port, token, proc, log_path, argv)
+            lab = cls(root_dir, work_dir, port, token, proc, log_path, argv, all_settings)
             try:
                 lab._wait_ready(timeout)
                 return lab
@@ -468,6 +498,32 @@ def wait_app(page, timeout: float = 60.0) -> None:
                            f"(is it started with --LabApp.expose_app_in_browser=True?): {err}\n"
                            f"{page.humocap_log.summary()}") from None
     page.evaluate(_WAIT_APP_JS)
+
+
+_COMMS_JS = """async (plugin) => {
+  const app = window.jupyterapp;
+  const panel = app.shell.currentWidget;
+  const kernel = panel && panel.sessionContext && panel.sessionContext.session
+      ? panel.sessionContext.session.kernel : null;
+  const plugin_ = await app.serviceManager.settings.fetch(plugin);   // as the server has it
+  const user = plugin_.settings || (plugin_.data && plugin_.data.user) || {};
+  const prop = ((plugin_.schema || {}).properties || {}).commsOverSubshells;
+  const setting = user.commsOverSubshells !== undefined ? user.commsOverSubshells
+                  : (prop ? prop.default : undefined);
+  return {setting: setting === undefined ? null : setting,
+          manager: app.serviceManager.kernels.commsOverSubshells === undefined ? null
+                   : app.serviceManager.kernels.commsOverSubshells,
+          kernel: kernel && kernel.commsOverSubshells !== undefined ? kernel.commsOverSubshells : null,
+          subshells: kernel && kernel.supportsSubshells !== undefined ? kernel.supportsSubshells : null};
+}"""
+
+
+def comms_over_subshells(page) -> dict:
+    """What the page uses: ``setting`` (the composite value of ``commsOverSubshells``),
+    ``manager`` (what the kernel manager applies to new comms), ``kernel`` (the current
+    notebook's kernel connection's value) and ``subshells`` (whether the kernel says it
+    supports subshells); ``None`` where this JupyterLab has no such thing."""
+    return page.evaluate(_COMMS_JS, KERNELS_PLUGIN)
 
 
 def wait_kernel_idle(page, timeout: float = 60.0) -> dict:

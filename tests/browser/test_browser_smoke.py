@@ -4,9 +4,14 @@ In a real JupyterLab in a real (headless) Chromium: open ``smoke.ipynb`` and run
 ArrowRight on the "angle" slider 20 times and check that 20 different images arrive, each
 the one its angle should give, and how long each took from key press to ``load``; click
 "save" and find the value in the file it writes; reload the page, run the notebook again,
-and find a working widget again. Along the way: nothing in the page goes off 127.0.0.1,
-and the widget callbacks run where JupyterLab 4.6 + ipykernel 7 put them (a subshell
-thread, not the thread that ran the cells).
+and find a working widget again. Along the way: nothing in the page goes off 127.0.0.1.
+
+It runs twice, with JupyterLab's ``commsOverSubshells`` set to ``"disabled"`` (4.7's
+default) and to ``"perCommTarget"`` (4.6's), and checks what each means for a widget: the
+page uses the value set; with ``disabled`` every callback runs on the kernel's main thread,
+and a slider moved while a cell runs is handled (and its image shown) once the cell ends;
+with ``perCommTarget`` callbacks also run on a subshell thread, and that slider move is
+handled while the cell still runs.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import pytest
 
 from .harness import (
     button,
+    comms_over_subshells,
     image,
     keep_image_bytes,
     open_notebook,
@@ -34,7 +40,9 @@ from .harness import (
     slider_handle,
     slider_readout,
     wait_image_change,
+    wait_kernel_idle,
 )
+from .harness import wait_for_json as wait_for_file
 
 pytestmark = pytest.mark.browser
 
@@ -66,16 +74,39 @@ def wait_for_json(path: Path, timeout: float, want=lambda data: True) -> dict:
     raise AssertionError(f"{path.name} not written as expected within {timeout} s (last: {data})")
 
 
+#: How long the busy cell sleeps while the slider is moved.
+BUSY_S = 4.0
+BUSY_CODE = f"""
+import json as _json, os as _os, time as _time
+def _mark(**d):
+    open("busy.json.tmp", "w").write(_json.dumps(d)); _os.replace("busy.json.tmp", "busy.json")
+_t0 = _time.time(); _mark(start=_t0); _time.sleep({BUSY_S}); _mark(start=_t0, end=_time.time())
+"""
+
+
 @pytest.fixture(scope="module")
-def smoke_lab(start_jupyterlab):
-    return start_jupyterlab(NOTEBOOK)
+def smoke_lab(lab_for):
+    return lab_for(NOTEBOOK)
 
 
-def test_smoke_notebook_in_jupyterlab(smoke_lab, page, browser_metrics, stopwatch):
+def start_busy_cell(page, lab) -> None:
+    """Run ``BUSY_CODE`` on the notebook's kernel (as a cell would, from the page) and
+    return once it has started sleeping."""
+    (lab.root_dir / "busy.json").unlink(missing_ok=True)
+    page.evaluate("""code => { const k = window.jupyterapp.shell.currentWidget.sessionContext.session.kernel;
+                               window.__busy = k.requestExecute({code, store_history: false}).done; }""",
+                  BUSY_CODE)
+    wait_for_file(lab.root_dir / "busy.json", 30, what="the busy cell to start")
+
+
+def test_smoke_notebook_in_jupyterlab(smoke_lab, comms, page, browser_metrics, stopwatch):
     render = tagged_cell(NOTEBOOK, "render")["render"]
 
     # -- open it and run it with JupyterLab's own command (what Run > Run All Cells runs)
     open_notebook(page, smoke_lab, "smoke.ipynb")
+    used = comms_over_subshells(page)
+    assert used["setting"] == comms and used["manager"] == comms, (
+        f"the page does not use commsOverSubshells={comms!r} written to its user settings: {used}")
     state = run_all_cells(page, via="command")
     assert state["stderr"] == []
     ready = stopwatch()
@@ -114,25 +145,49 @@ def test_smoke_notebook_in_jupyterlab(smoke_lab, page, browser_metrics, stopwatc
     save.click()
     saved = wait_for_json(saved_path, timeout=10)
     assert saved["angle"] == PRESSES
-    # JupyterLab 4.6 + ipykernel 7 deliver comm messages to a kernel subshell, so widget
-    # callbacks run on a thread other than the one that runs the cells -- though not always
-    # (seen here: the first message on a comm goes to the main thread, later ones to the
-    # subshell, as ipykernel routes them to the loop that last sent on that comm). The real
-    # widget must cope with both (and with a callback running while a cell runs); this
-    # checks that the harness does exercise the subshell path. If it fails, the harness no
-    # longer does (or JupyterLab changed its default): look before "fixing" it.
+    # Where the callbacks ran is what the setting decides. With "disabled", on the main
+    # thread, always. With "perCommTarget", on a subshell thread -- though not always (seen
+    # here: the first message on a comm goes to the main thread, later ones to the subshell,
+    # as ipykernel 7 routes them to the loop that last sent on that comm). A widget must cope
+    # with both; this checks that each run exercises the path it is meant to.
     threads = saved["callback_threads"]
     assert len(threads) == PRESSES, saved
-    assert any(t != saved["main_thread"] for t in threads), (
-        f"no widget callback ran off the main thread: comms over subshells is not active ({saved})")
+    off_main = [t for t in threads if t != saved["main_thread"]]
+    if comms == "disabled":
+        assert off_main == [] and saved["save_thread"] == saved["main_thread"], (
+            f"commsOverSubshells is 'disabled', yet widget callbacks ran off the main thread ({saved})")
+    else:
+        assert off_main, f"commsOverSubshells is {comms!r}, yet no widget callback ran off the main thread ({saved})"
     runs = [[t, 1] for t in threads[:1]]
     for t in threads[1:]:
         if t == runs[-1][0]:
             runs[-1][1] += 1
         else:
             runs.append([t, 1])
-    browser_metrics("slider callbacks ran on: " + ", then ".join(f"{t} x{n}" for t, n in runs)
+    browser_metrics(f"comms {comms}: slider callbacks ran on: " + ", then ".join(f"{t} x{n}" for t, n in runs)
                     + f"; save on {saved['save_thread']}; cells on {saved['main_thread']}")
+
+    # -- a slider move while a cell runs: handled after the cell ("disabled") or during it
+    start_busy_cell(page, smoke_lab)
+    pressed = press_slider_key(page, handle, "ArrowRight")
+    change = wait_image_change(page, img, previous, timeout=BUSY_S + 30, pressed_at=pressed)
+    assert base64.b64decode(change.b64) == render(PRESSES + 1)
+    busy = wait_for_file(smoke_lab.root_dir / "busy.json", BUSY_S + 30, lambda d: "end" in d, "the busy cell's end")
+    wait_kernel_idle(page)
+    save.click()
+    saved = wait_for_file(saved_path, 10, lambda d: d["angle"] == PRESSES + 1, "the value after the busy cell")
+    handled = saved["callback_times"][-1]
+    if comms == "disabled":
+        assert handled >= busy["end"], (
+            f"with commsOverSubshells 'disabled' the slider callback ran {busy['end'] - handled:.2f} s "
+            "before the running cell ended")
+    else:
+        assert busy["start"] <= handled < busy["end"], (
+            f"with commsOverSubshells {comms!r} the slider callback did not run while the cell ran "
+            f"(callback at {handled - busy['start']:+.2f} s, cell {busy['end'] - busy['start']:.2f} s; {saved})")
+    browser_metrics(f"comms {comms}: a slider move during a {BUSY_S:g} s cell was shown "
+                    f"{change.load_ms:.0f} ms after the key press (callback at "
+                    f"{handled - busy['start']:+.2f} s into the cell, on {saved['callback_threads'][-1]})")
 
     # -- reload: the outputs are gone (the notebook on disk has none), the kernel is not
     reload_and_reopen(page, smoke_lab, "smoke.ipynb")
