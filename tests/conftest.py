@@ -79,3 +79,97 @@ def time_limit(seconds: float):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+
+
+# ----------------------------------------------------------------------------- time per test group
+#: Set to a Markdown file (CI: benchmarks/RESULTS.md) to record the time per test group there.
+TIMES_ENV = "HUMOCAP_TEST_TIMES"
+#: Seconds the set-up before the tests took (``.ci/run`` measures it), for the record's total.
+SETUP_ENV = "HUMOCAP_CI_SETUP_S"
+TIMES_SECTION = "## CI: time per test group"
+#: per group: seconds, tests, passed, failed, skipped (this process's run; see pytest_configure)
+_times: dict = {}
+
+
+def group_of(nodeid: str) -> str:
+    """The group a test belongs to: its file under ``tests/`` (``browser/`` files each on their own)."""
+    path = nodeid.split("::", 1)[0]
+    return path[len("tests/"):] if path.startswith("tests/") else path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    import time
+    _times.clear()
+    _times.update(groups={}, start=time.monotonic())
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if not _times:
+        return
+    group = _times["groups"].setdefault(group_of(report.nodeid),
+                                       {"seconds": 0.0, "tests": 0, "passed": 0, "failed": 0, "skipped": 0})
+    group["seconds"] += report.duration            # setup + call + teardown, each reported
+    if report.when == "call" or (report.when == "setup" and not report.passed):
+        group["tests"] += 1
+        group["passed" if report.passed else "failed" if report.failed else "skipped"] += 1
+    elif report.when == "teardown" and report.failed:
+        group["failed"] += 1
+
+
+def times_table(groups: dict, wall_s: float, setup_s: float | None) -> list[str]:
+    """The record: one row per group, slowest first, then the totals."""
+    rows = sorted(groups.items(), key=lambda kv: -kv[1]["seconds"])
+    total = sum(g["seconds"] for g in groups.values())
+    out = ["| test group | tests | passed | failed | skipped | seconds | share |",
+           "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, g in rows:
+        out.append(f"| `{name}` | {g['tests']} | {g['passed']} | {g['failed']} | {g['skipped']} | "
+                   f"{g['seconds']:.1f} | {100 * g['seconds'] / max(total, 1e-9):.1f}% |")
+    n = {k: sum(g[k] for g in groups.values()) for k in ("tests", "passed", "failed", "skipped")}
+    out.append(f"| **all** | {n['tests']} | {n['passed']} | {n['failed']} | {n['skipped']} | {total:.1f} | 100% |")
+    out.append("")
+    line = f"Tests: {wall_s / 60:.1f} min wall clock ({total:.0f} s in tests' setup, call and teardown)"
+    if setup_s is not None:
+        line += (f"; set-up from nothing (`scripts/setup.sh --test`): {setup_s / 60:.1f} min; "
+                 f"whole CI run: {(setup_s + wall_s) / 60:.1f} min (limit 30 min)")
+    out.append(line + ".")
+    return out
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config) -> None:
+    import time
+
+    times = _times
+    if not times or not times["groups"]:
+        return
+    wall = time.monotonic() - times["start"]
+    path = os.environ.get(TIMES_ENV)
+    if not path and len(times["groups"]) < 5:
+        return
+    setup_s = None
+    if os.environ.get(SETUP_ENV):
+        try:
+            setup_s = float(os.environ[SETUP_ENV])
+        except ValueError:
+            terminalreporter.write_line(f"{SETUP_ENV}={os.environ[SETUP_ENV]!r} is not a number of seconds")
+    table = times_table(times["groups"], wall, setup_s)
+    terminalreporter.section("time per test group")
+    for line in table:
+        terminalreporter.write_line(line)
+    if not path:
+        return
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "humocap_benchmark_results", Path(__file__).resolve().parents[1] / "benchmarks" / "results.py")
+    results = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    args = " ".join(config.invocation_params.args) or "(the whole suite)"
+    body = [f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: `python -m pytest {args}` "
+            f"(exit status {int(exitstatus)}), recorded by tests/conftest.py because {TIMES_ENV} was set "
+            "(`.ci/run` sets it).", "",
+            results.machine_info(f"pytest {pytest.__version__}")
+            + (f"; load average at the end {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}" if load else "")
+            + ".", ""] + table
+    results.write_results_section(Path(path), TIMES_SECTION, body)
+    terminalreporter.write_line(f"wrote {TIMES_SECTION!r} to {path}")

@@ -137,6 +137,34 @@ INSTRUMENT_JS = r"""
       }).catch(err => { rec.sha256 = 'unavailable'; rec.error = String(err); });
     }
   }, true);
+  // Pointer events that reach this document (a drag on the 3D view's canvas, in its iframe).
+  h.pointers = {pointerdown: 0, pointermove: 0, pointerup: 0};
+  for (const type of Object.keys(h.pointers))
+    document.addEventListener(type, () => { h.pointers[type]++; }, true);
+  // WebGL canvases: count the frames drawn (vtk.js draws with drawArrays/drawElements and
+  // shows the result at the next animation frame): gl_frames() in the harness reads it.
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, ...rest) {
+    const ctx = getContext.call(this, type, ...rest);
+    if (ctx && /webgl/.test(String(type)) && !ctx.__humocapCounted) {
+      ctx.__humocapCounted = true;
+      const gl = this.__humocapGL = {draws: 0, frames: 0, last: null, pending: false};
+      for (const name of ['drawArrays', 'drawElements', 'drawArraysInstanced', 'drawElementsInstanced',
+                          'drawRangeElements']) {
+        const fn = ctx[name];
+        if (typeof fn !== 'function') continue;
+        ctx[name] = function (...args) {
+          gl.draws++;
+          if (!gl.pending) {
+            gl.pending = true;
+            requestAnimationFrame(() => { gl.pending = false; gl.frames++; gl.last = performance.now(); });
+          }
+          return fn.apply(this, args);
+        };
+      }
+    }
+    return ctx;
+  };
 })();
 """
 

@@ -4,10 +4,10 @@
 opens and runs it, then, as a person would:
 
 1. moves the ``l_elbow x°`` slider with the keyboard 20 times and sees 20 different images
-   (the threading trap: JupyterLab 4.6 + ipykernel 7 deliver widget messages on a kernel
-   subshell thread; an EGL context belongs to the thread that made it, and a render from
-   another thread silently returns the previous image -- which would show here as an image
-   that does not change, or one seen before); it times key press -> image ``load``;
+   (the threading trap: with ``commsOverSubshells`` on, ipykernel 7 delivers widget messages
+   on a kernel subshell thread; an EGL context belongs to the thread that made it, and a
+   render from another thread silently returns the previous image -- which would show here
+   as an image that does not change, or one seen before); it times key press -> image ``load``;
 2. scrubs the frame slider (arrow keys, then typing a frame number): new image, new frame
    label, and no key made by merely looking at a frame;
 3. presses *Set key* and finds the key in ``session.humocap.json``; moves the elbow on that
@@ -16,8 +16,12 @@ opens and runs it, then, as a person would:
 5. reloads the page, runs the notebook again and finds the session where it was left:
    frame, elbow angle, method, key count.
 
-The latency (median, p90) is written to ``benchmarks/RESULTS.md``, section
-``## Browser: key press → image loaded`` (``HUMOCAP_BROWSER_RESULTS`` names another file).
+It runs twice: with JupyterLab's ``commsOverSubshells`` ``"disabled"`` (4.7's default: every
+callback on the kernel's main thread) and ``"perCommTarget"`` (4.6's: on a subshell thread).
+
+The latency (median, p90) is written to ``benchmarks/RESULTS.md``, one section per setting,
+``## Browser: key press → image loaded (commsOverSubshells: ...)``
+(``HUMOCAP_BROWSER_RESULTS`` names another file).
 """
 
 from __future__ import annotations
@@ -69,7 +73,7 @@ NOTEBOOK = HERE / "pose_editor.ipynb"
 KEYS_FILE = "session.humocap.json"          # beside the notebook, in the server's root
 REPO = HERE.parents[1]
 RESULTS = Path(os.environ.get("HUMOCAP_BROWSER_RESULTS", REPO / "benchmarks" / "RESULTS.md"))
-SECTION = "## Browser: key press → image loaded"
+SECTION = "## Browser: key press → image loaded (commsOverSubshells: {comms})"
 
 PRESSES = 20          # keyboard steps of the elbow slider, one image each
 STEP_DEG = 0.5        # the joint sliders' step (PoseEditor: FloatSlider(step=0.5))
@@ -100,8 +104,8 @@ def demo_clip():
 
 
 @pytest.fixture(scope="module")
-def pose_lab(start_jupyterlab, demo_clip):
-    return start_jupyterlab(NOTEBOOK)
+def pose_lab(lab_for, demo_clip):
+    return lab_for(NOTEBOOK)
 
 
 @pytest.fixture
@@ -234,7 +238,7 @@ def stats_row(what: str, ms: list[float]) -> str:
             f"{min(ms):.1f} | {max(ms):.1f} |")
 
 
-def record_results(page, joint, decoded, scrub, load_before, load_after, opened_s, kernel_said) -> None:
+def record_results(page, comms, joint, decoded, scrub, load_before, load_after, opened_s, kernel_said) -> None:
     body = [
         (f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
          "`pytest tests/browser/test_pose_editor_browser.py` (every run of the test, CI's included, "
@@ -243,7 +247,10 @@ def record_results(page, joint, decoded, scrub, load_before, load_after, opened_
         machine_line(page, load_before, load_after, kernel_said),
         "",
         ("Workload: `PoseEditor(demo_video(), \"session.humocap.json\")` in JupyterLab (640×360 view, "
-         "mesh, JPEG), the kernel's default widget threading (comms over subshells). One key press at "
+         f"mesh, JPEG), JupyterLab's `commsOverSubshells` set to `{comms}` ("
+         + ("widget callbacks on the kernel's main thread" if comms == "disabled" else
+            "widget callbacks on a kernel subshell thread")
+         + "). One key press at "
          "a time on the focused slider handle, each waiting for its image; the time is from the "
          "`keydown` to the new `<img>`'s `load` event, both `performance.now()` in the page."),
         "",
@@ -257,13 +264,13 @@ def record_results(page, joint, decoded, scrub, load_before, load_after, opened_
          "bytes shown)."),
         f"- open JupyterLab + run the notebook: {opened_s:.1f} s.",
     ]
-    write_results_section(RESULTS, SECTION, body)
+    write_results_section(RESULTS, SECTION.format(comms=comms), body)
 
 
 # --------------------------------------------------------------------------- the test
 
 
-def test_pose_editor_in_jupyterlab(pose_lab, page, keys_file_on_failure, browser_metrics, stopwatch):
+def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, browser_metrics, stopwatch):
     keys_path = keys_file_on_failure
     assert not keys_path.exists()
 
@@ -311,7 +318,7 @@ def test_pose_editor_in_jupyterlab(pose_lab, page, keys_file_on_failure, browser
     loads = [c.load_ms for c in changes]
     decoded = [c.decoded_ms for c in changes]
     median, p90 = statistics.median(loads), percentile(loads, 90)
-    browser_metrics(f"key press -> image load over {PRESSES} elbow presses: median {median:.1f} ms, "
+    browser_metrics(f"comms {comms}: key press -> image load over {PRESSES} elbow presses: median {median:.1f} ms, "
                     f"p90 {p90:.1f} ms, max {max(loads):.1f} ms; load average {load_before[0]:.2f}; "
                     f"JupyterLab open + notebook run {opened_s:.1f} s")
 
@@ -348,7 +355,7 @@ def test_pose_editor_in_jupyterlab(pose_lab, page, keys_file_on_failure, browser
     assert readout_of(page, "l_elbow x°") == f"{after_presses:.1f}"
 
     # write the latency now: CI records it even if a later step fails
-    record_results(page, loads, decoded, scrub, load_before, load_after, opened_s, kernel_said)
+    record_results(page, comms, loads, decoded, scrub, load_before, load_after, opened_s, kernel_said)
 
     # -- 3. Set key on this frame, find it in the file; then edit it (auto-key)
     button(page, "Set key").click()

@@ -6,9 +6,17 @@ In the page: the view's iframe comes from the trame server on 127.0.0.1 (which l
 nowhere else), vtk.js draws the humanoid in the model's colours into a WebGL canvas, framed
 exactly as the posing view frames it (checked against ``HumanoidScene``'s off-screen
 render), a drag on the canvas orbits the camera, and a slider move re-poses the model from
-a widget callback (JupyterLab 4.6 + ipykernel 7 run it on the main thread first, then on
-a subshell) without resetting the camera the user orbited to.  Nothing in the page goes off
-127.0.0.1, and a page without the view's secret is refused by the trame server.
+a widget callback without resetting the camera the user orbited to.  Nothing in the page
+goes off 127.0.0.1, and a page without the view's secret is refused by the trame server.
+
+It runs with JupyterLab's ``commsOverSubshells`` off (the callback runs on the kernel's main
+thread) and on (on the main thread first, then on a subshell).
+
+Every wait on the view waits for vtk.js to have drawn (the harness counts the WebGL frames
+the canvas draws) and then to go quiet -- the render is complete -- before it looks at the
+pixels, with a deadline generous enough for a loaded 2-core machine (:data:`VIEW_WAIT_S`);
+it ends as soon as its condition holds, and on a time-out it says how many frames vtk.js
+drew and how many pointer events reached the view.
 """
 
 from __future__ import annotations
@@ -40,12 +48,18 @@ NOTEBOOK = Path(__file__).resolve().parent / "view3d.ipynb"
 MODEL_COLOR = (0.85, 0.55, 0.35)     # interactive_view's default (the notebook uses it)
 #: a pixel "changed" when a channel moved by more than this (vtk.js redraws are deterministic)
 CHANGE_LEVEL = 24
+#: Deadline of each wait on the view. Long: headless Chromium renders WebGL on the CPU
+#: (SwiftShader), which on a loaded 2-core machine can take seconds a frame; a wait ends as
+#: soon as its condition holds, so this costs nothing when all is well.
+VIEW_WAIT_S = 120.0
+#: The render is complete when vtk.js has drawn no frame for this long.
+QUIET_MS = 500.0
 
 
 # ----------------------------------------------------------------------------- helpers
 @pytest.fixture(scope="module")
-def view3d_lab(start_jupyterlab):
-    return start_jupyterlab(NOTEBOOK)
+def view3d_lab(lab_for):
+    return lab_for(NOTEBOOK)
 
 
 def canvas_rgb(canvas) -> np.ndarray:
@@ -76,17 +90,50 @@ def changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > CHANGE_LEVEL).mean())
 
 
-def wait_canvas(canvas, predicate, timeout: float, what: str, save_to: Path) -> np.ndarray:
-    """Screenshot the canvas until ``predicate(image)`` holds; on time-out save the last one."""
+_GL_JS = """c => { const g = c.__humocapGL, h = window.__humocap;
+  return {frames: g ? g.frames : null, draws: g ? g.draws : null,
+          idle_ms: g && g.last !== null ? performance.now() - g.last : null,
+          pointers: h && h.pointers ? {...h.pointers} : null}; }"""
+
+
+def gl_state(canvas) -> dict:
+    """What the canvas's WebGL context did (the harness's INSTRUMENT_JS counts it): ``frames``
+    drawn, ``draws`` (draw calls), ``idle_ms`` since the last frame, and the ``pointers``
+    events that reached the view's document."""
+    return canvas.evaluate(_GL_JS)
+
+
+def wait_view(canvas, predicate, what: str, save_to: Path, since: dict | None = None,
+              timeout: float = VIEW_WAIT_S) -> tuple[np.ndarray, dict]:
+    """Wait until vtk.js has drawn a frame after ``since`` (a :func:`gl_state`), has gone
+    quiet for :data:`QUIET_MS` (its render is complete), and the canvas then shows an image
+    for which ``predicate(image)`` holds; return the image and the :func:`gl_state`.
+
+    On a time-out, save the last image to ``save_to`` and say what vtk.js did meanwhile."""
+    start = since["frames"] if since and since["frames"] is not None else 0
     deadline = time.monotonic() + timeout
+    img, state, looked = None, gl_state(canvas), 0
     while True:
-        img = canvas_rgb(canvas)
-        if predicate(img):
-            return img
+        state = gl_state(canvas)
+        counted = state["frames"] is not None
+        settled = (not counted) or (state["frames"] > start and state["idle_ms"] is not None
+                                    and state["idle_ms"] >= QUIET_MS)
+        if settled:
+            img = canvas_rgb(canvas)
+            looked += 1
+            if predicate(img):
+                return img, state
         if time.monotonic() > deadline:
+            if img is None:
+                img = canvas_rgb(canvas)
             cv2.imwrite(str(save_to), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-            raise HarnessError(f"timed out after {timeout:.0f} s waiting for {what}; last canvas: {save_to}")
-        time.sleep(0.25)
+            drawn = "?" if not counted else state["frames"] - start
+            raise HarnessError(
+                f"timed out after {timeout:.0f} s waiting for {what}: vtk.js drew {drawn} frames since "
+                f"(WebGL draw calls in all: {state['draws']}; last frame {state['idle_ms']} ms ago); "
+                f"the canvas was looked at {looked} times once quiet; pointer events in the view's page: "
+                f"{state['pointers']}; last canvas: {save_to}")
+        time.sleep(0.1)
 
 
 def drag(page, canvas, dx: float, dy: float = 0.0, steps: int = 25) -> None:
@@ -153,7 +200,7 @@ def wait_label(page, pattern: str, timeout: float = 20.0) -> str:
 
 
 # ----------------------------------------------------------------------------- the test
-def test_view3d_in_jupyterlab(view3d_lab, page, browser_context, browser_metrics, stopwatch, tmp_path):
+def test_view3d_in_jupyterlab(view3d_lab, comms, page, browser_context, browser_metrics, stopwatch, tmp_path):
     open_notebook(page, view3d_lab, "view3d.ipynb")
     state = run_all_cells(page)
     assert state["stderr"] == [], state["stderr"]
@@ -175,8 +222,8 @@ def test_view3d_in_jupyterlab(view3d_lab, page, browser_context, browser_metrics
         raise HarnessError(f"no canvas in the 3D view's iframe within 30 s\n{page.humocap_log.summary()}") from None
     webgl = canvas.evaluate("c => !!(c.getContext('webgl2') || c.getContext('webgl'))")
     assert webgl, "the canvas has no WebGL context"
-    first = wait_canvas(canvas, lambda im: body_mask(im).mean() > 0.02, 30, "the humanoid to be drawn",
-                        tmp_path / "first.png")
+    first, gl = wait_view(canvas, lambda im: body_mask(im).mean() > 0.02, "the humanoid to be drawn",
+                          tmp_path / "first.png")
     drawn = stopwatch()
     cv2.imwrite(str(tmp_path / "first.png"), cv2.cvtColor(first, cv2.COLOR_RGB2BGR))
     body = body_mask(first)
@@ -196,10 +243,11 @@ def test_view3d_in_jupyterlab(view3d_lab, page, browser_context, browser_metrics
 
     # -- a slider move re-poses the model (View3D.update from a widget callback)
     handle = slider_handle(slider(page, "arm"))
+    before = gl_state(canvas)
     press_slider_key(page, handle, "ArrowRight")
-    first_update = wait_label(page, r"^30 on ")
-    raised = wait_canvas(canvas, lambda im: changed_fraction(im, first) > 0.002, 20,
-                         "the raised arm to be drawn", tmp_path / "raised.png")
+    first_update = wait_label(page, r"^30 on ", timeout=VIEW_WAIT_S)
+    raised, gl = wait_view(canvas, lambda im: changed_fraction(im, first) > 0.002, "the raised arm to be drawn",
+                           tmp_path / "raised.png", since=before)
     cv2.imwrite(str(tmp_path / "raised.png"), cv2.cvtColor(raised, cv2.COLOR_RGB2BGR))
     moved = changed_fraction(raised, first)
     assert moved < 0.05, f"raising an arm changed {moved:.1%} of the view: more than the arm moved"
@@ -208,20 +256,22 @@ def test_view3d_in_jupyterlab(view3d_lab, page, browser_context, browser_metrics
     assert diff[:, w // 2:].sum() > 10 * diff[:, : w // 2].sum()
 
     # -- a drag orbits the camera
+    before = gl_state(canvas)
     drag(page, canvas, dx=0.12 * w)
-    orbited = wait_canvas(canvas, lambda im: changed_fraction(im, raised) > 0.05, 20,
-                          "the view to orbit after a drag", tmp_path / "orbited.png")
+    orbited, gl = wait_view(canvas, lambda im: changed_fraction(im, raised) > 0.05, "the view to orbit after a drag",
+                            tmp_path / "orbited.png", since=before)
+    dragged = {k: gl["pointers"][k] - before["pointers"][k] for k in gl["pointers"]} if gl["pointers"] else None
+    orbit_frames = gl["frames"] - before["frames"] if gl["frames"] is not None else None
     orbit_change = changed_fraction(orbited, raised)
     cv2.imwrite(str(tmp_path / "orbited.png"), cv2.cvtColor(orbited, cv2.COLOR_RGB2BGR))
     assert not np.allclose(mask_box(body_mask(orbited)), box, atol=0.005), "the body did not move in the view"
 
     # -- another update (its callback may run on a subshell thread): the camera stays
+    before = gl_state(canvas)
     press_slider_key(page, handle, "ArrowRight")
-    second_update = wait_label(page, r"^60 on ")
-    again = wait_canvas(canvas, lambda im: changed_fraction(im, orbited) > 0.002, 20,
-                        "the arm to move again", tmp_path / "again.png")
-    page.wait_for_timeout(300)
-    again = canvas_rgb(canvas)
+    second_update = wait_label(page, r"^60 on ", timeout=VIEW_WAIT_S)
+    again, gl = wait_view(canvas, lambda im: changed_fraction(im, orbited) > 0.002, "the arm to move again",
+                          tmp_path / "again.png", since=before)
     cv2.imwrite(str(tmp_path / "again.png"), cv2.cvtColor(again, cv2.COLOR_RGB2BGR))
     kept = changed_fraction(again, orbited)
     assert kept < 0.05, (f"after an update {kept:.1%} of the orbited view changed (the orbit moved "
@@ -246,6 +296,7 @@ def test_view3d_in_jupyterlab(view3d_lab, page, browser_context, browser_metrics
         assert intruder.locator("canvas").count() == 0
     finally:
         intruder.close()
-    browser_metrics(f"3D view: notebook run at {ran:.1f} s, humanoid drawn at {drawn:.1f} s; arm update "
-                    f"changed {moved:.1%}, orbit {orbit_change:.1%}, update after orbit {kept:.1%}; "
+    browser_metrics(f"3D view (comms {comms}): notebook run at {ran:.1f} s, humanoid drawn at {drawn:.1f} s; "
+                    f"arm update changed {moved:.1%}, orbit {orbit_change:.1%} (drag: {dragged} pointer events, "
+                    f"{orbit_frames} frames drawn), update after orbit {kept:.1%}; "
                     f"callbacks: {first_update!r}, {second_update!r}; whole test {stopwatch():.1f} s")
