@@ -71,3 +71,37 @@ def test_the_checks_can_fail(tmp_path):
     proc = run_tool("mypy", "--no-incremental", "--cache-dir", "/dev/null", "--config-file",
                     str(REPO / "pyproject.toml"), str(bad))
     assert proc.returncode == 1 and "arg-type" in proc.stdout, proc.stdout + proc.stderr
+
+
+def _requirements(extra: str, project: dict) -> list[str]:
+    """The requirements of ``humocap[extra]``, with the extras it names expanded."""
+    out = []
+    for req in project["optional-dependencies"][extra]:
+        if req.startswith("humocap["):
+            for sub in req[len("humocap["):-1].split(","):
+                out += _requirements(sub.strip(), project)
+        else:
+            out.append(req)
+    return out
+
+
+@pytest.mark.parametrize("lock_kind, extra", [("app", "all"), ("test", "test")])
+def test_locks_keep_to_pyproject_bounds(lock_kind, extra):
+    """Every lock pins each direct dependency of its extra, within pyproject.toml's bounds
+    (a lock edited by hand, or bounds changed without re-locking, fails here)."""
+    import re
+    import tomllib
+
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    wanted = [Requirement(r) for r in project["dependencies"] + _requirements(extra, project)]
+    locks = sorted((REPO / "requirements").glob(f"{lock_kind}-py3.*.lock"))
+    assert locks, f"no requirements/{lock_kind}-py3.*.lock: run scripts/update-lock.sh"
+    norm = lambda name: re.sub(r"[-_.]+", "-", name).lower()  # noqa: E731
+    for lock in locks:
+        pins = {norm(m[1]): m[2] for m in re.finditer(r"^([A-Za-z0-9._-]+)==(\S+)", lock.read_text(), re.M)}
+        for req in wanted:
+            assert norm(req.name) in pins, f"{lock.name} does not pin {req.name}"
+            assert req.specifier.contains(pins[norm(req.name)], prereleases=True), (
+                f"{lock.name} pins {req.name}=={pins[norm(req.name)]}, outside pyproject.toml's {req}")

@@ -136,16 +136,33 @@ def wait_view(canvas, predicate, what: str, save_to: Path, since: dict | None = 
         time.sleep(0.1)
 
 
-def drag(page, canvas, dx: float, dy: float = 0.0, steps: int = 25) -> None:
-    """Press the left button in the middle of the canvas and move by (dx, dy), as a hand would."""
-    box = canvas.bounding_box()
-    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    page.mouse.move(x, y)
-    page.mouse.down()
-    for k in range(1, steps + 1):
-        page.mouse.move(x + dx * k / steps, y + dy * k / steps)
-        page.wait_for_timeout(20)
-    page.mouse.up()
+_DRAG_JS = """(canvas, [dx, dy, steps]) => {
+  const r = canvas.getBoundingClientRect();
+  const x0 = r.left + r.width / 2, y0 = r.top + r.height / 2;
+  const send = (type, x, y, buttons) => canvas.dispatchEvent(new PointerEvent(type, {
+      bubbles: true, cancelable: true, composed: true, view: window, pointerId: 1, pointerType: 'mouse',
+      isPrimary: true, clientX: x, clientY: y, button: type === 'pointermove' ? -1 : 0, buttons}));
+  send('pointerdown', x0, y0, 1);
+  for (let k = 1; k <= steps; k++) send('pointermove', x0 + dx * k / steps, y0 + dy * k / steps, 1);
+  send('pointerup', x0 + dx, y0 + dy, 0);
+}"""
+
+
+def drag(canvas, dx: float, dy: float = 0.0, steps: int = 25) -> None:
+    """Drag with the left button from the middle of the canvas by (dx, dy) pixels: the
+    pointer events a mouse sends (pointerdown, ``steps`` pointermoves, pointerup), dispatched
+    on the canvas in the view's page, one right after the other.
+
+    Not Playwright's ``page.mouse``: each of its moves waits until the page has handled it,
+    and while vtk.js animates a drag, headless Chromium draws every frame on the CPU -- on a
+    loaded 2-core machine 1.2-2.5 s apart (measured). vtk.js's RenderWindowInteractor takes a
+    pointer move that comes more than 200 ms after the previous one for the *start* of a new
+    mouse move (``StartMouseMove``, then ``EndMouseMove`` 200 ms later), never for a
+    ``MouseMove``, and its camera manipulators turn the camera on ``MouseMove`` only: such a
+    drag animates (it draws frames) but never orbits. (A hand on a real machine sends moves
+    ~16 ms apart.) The events here reach vtk.js's own listeners exactly as a mouse's would.
+    """
+    canvas.evaluate(_DRAG_JS, [dx, dy, steps])
 
 
 def listening_addresses(port: int) -> set[str]:
@@ -257,7 +274,7 @@ def test_view3d_in_jupyterlab(view3d_lab, comms, page, browser_context, browser_
 
     # -- a drag orbits the camera
     before = gl_state(canvas)
-    drag(page, canvas, dx=0.12 * w)
+    drag(canvas, dx=0.12 * w)
     orbited, gl = wait_view(canvas, lambda im: changed_fraction(im, raised) > 0.05, "the view to orbit after a drag",
                             tmp_path / "orbited.png", since=before)
     dragged = {k: gl["pointers"][k] - before["pointers"][k] for k in gl["pointers"]} if gl["pointers"] else None
