@@ -73,7 +73,8 @@ def test_comms_setting_from_user_settings(monkeypatch, tmp_path, value):
     settings = tmp_path / "user-settings"
     path = settings / "@jupyterlab" / "apputils-extension" / "kernels-settings.jupyterlab-settings"
     path.parent.mkdir(parents=True)
-    path.write_text('{\n  // as the Settings Editor writes it (JSON5)\n  "commsOverSubshells": "%s"\n}\n' % value)
+    json5 = "{\n  // as the Settings Editor writes it (JSON5)\n  " + f'"commsOverSubshells": "{value}"' + "\n}\n"
+    path.write_text(json5)
     monkeypatch.setenv("JUPYTERLAB_SETTINGS_DIR", str(settings))
     check = doctor.comms_check()
     assert check.value == f"{value!r} from user settings in {settings}"
