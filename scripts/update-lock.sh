@@ -13,7 +13,8 @@
 # on this machine's Python only; the README says which one is tested.
 #
 # The resolver is uv's `uv pip compile`, installed from PyPI by pip (a pinned version, into a
-# temporary venv that is removed afterwards). It reads PyPI only, never a local pip config.
+# temporary venv that is removed afterwards). It reads uv's default index (PyPI) only, never a
+# local pip or uv config (--no-config).
 # After it ran: look at `git diff requirements/`, commit the locks and the README's "versions
 # tested" line together with whatever the new versions needed.
 set -euo pipefail
@@ -52,7 +53,7 @@ for py in "${PYTHONS[@]}"; do
     echo "update-lock: $out (humocap[$group], CPython $py, $PLATFORM)"
     "$tools/bin/uv" pip compile pyproject.toml --extra "$group" "${upgrade[@]}" \
       --python-version "$py" --python-platform "$PLATFORM" --generate-hashes \
-      --index-url https://pypi.org/simple --no-config --quiet \
+      --no-config --quiet \
       --custom-compile-command "bash scripts/update-lock.sh" -o "$out"
   done
 done

@@ -234,7 +234,7 @@ class JupyterLab:
         shell, sessions: the robust handle on "run all cells" and kernel status).
         No outbound requests: ``news_url=None`` and ``NeverCheckForUpdate`` (announcements,
         update check), ``extension_manager=readonly`` (the default "pypi" manager queries
-        pypi.org). User settings and workspaces go to our own folders, not ~/.jupyter.
+        the package index). User settings and workspaces go to our own folders, not ~/.jupyter.
         """
         return [
             sys.executable, "-m", "jupyterlab",
