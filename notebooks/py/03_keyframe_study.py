@@ -39,6 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
+import humocap.plots as hp
 from humocap import study
 from humocap.advice import suggest_keys, uniform_keys, rebuild, rotation_errors
 
@@ -75,11 +76,12 @@ for c in result.clips:
 # the error follows the time between keys.
 
 # %%
+rate = {c.name: fps for fps, group in study.rate_groups(result).items() for c in group}
 for c in result.clips:
-    if c.fps >= 100:
-        low = next(x for x in result.clips if x.name == f"{c.name}@30fps")
+    low = result.resampled_of(c)                 # the same clip resampled to 30 fps
+    if low is not None:
         a, b = c.by_every[N]["slerp"], low.by_every[N]["slerp"]
-        print(f"120 vs 30 fps, {c.name}: slerp mean {a.mean_rot_deg:.2f} -> {b.mean_rot_deg:.2f} deg "
+        print(f"{rate[c.name]:g} vs {rate[low.name]:g} fps, {c.name}: slerp mean {a.mean_rot_deg:.2f} -> {b.mean_rot_deg:.2f} deg "
               f"({b.mean_rot_deg / a.mean_rot_deg:.1f}x), worst {a.max_rot_deg:.1f} -> {b.max_rot_deg:.1f} deg")
 
 # %% [markdown]
@@ -88,8 +90,8 @@ for c in result.clips:
 # One panel per clip, one line per method; the grey line is N = 18. Mean error first, then the worst.
 
 # %%
-fig = study.plot_error_vs_n(result, "mean_rot_deg")
-fig = study.plot_error_vs_n(result, "max_rot_deg")
+fig = hp.plot_error_vs_n(result, "mean_rot_deg")
+fig = hp.plot_error_vs_n(result, "max_rot_deg")
 for c in result.clips:
     curve = ", ".join(f"N={e}: {c.by_every[e]['slerp'].mean_rot_deg:.2f}" for e in result.everys)
     print(f"slerp mean error vs N, {c.name}: {curve}")
