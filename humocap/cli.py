@@ -5,7 +5,7 @@
     humocap export IN --to OUT [--method slerp]     key frames or motion → .bvh .x3d .wrl .glb .gltf .csv
     humocap import CLIP.bvh --every 18 --to KEYS    motion capture → key frames to pose from
     humocap render KEYS VIDEO --to OUT.mp4          the posed motion drawn over the video
-    humocap doctor                                  versions, off-screen OpenGL, settings: what to fix
+    humocap doctor [--versions] [--json]            check the environment, say how to fix it
     humocap study [CLIPS...] [--out FILE]           the key-frame study on motion-capture clips
     humocap --version
 """
@@ -171,11 +171,6 @@ def _progress(done: int, total: int) -> None:
     print(f"\rhumocap: {done}/{total} frames", end="\n" if done == total else "", file=sys.stderr, flush=True)
 
 
-def cmd_doctor(args: argparse.Namespace) -> int:
-    from .doctor import main as doctor_main
-    return doctor_main([])
-
-
 def _step(message: str) -> None:
     print(f"humocap: {message}", file=sys.stderr, flush=True)
 
@@ -219,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: mpeg4 for .mp4, mjpeg for .avi; h264 plays in browsers")
     render.add_argument("--opacity", type=float, default=1.0, help="of the mesh, 0..1 (default 1)")
     render.set_defaults(func=cmd_render)
-    doctor = sub.add_parser("doctor", help="versions, off-screen OpenGL, JupyterLab settings, disk: what to fix")
-    doctor.set_defaults(func=cmd_doctor)
+    sub.add_parser("doctor", help="check the environment: versions, off-screen GL, JupyterLab's comm setting, "
+                   "disk space (humocap doctor --help)")
     from .study import build_parser as study_parser
     study_parser(sub)
     return p
@@ -228,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["doctor"]:                 # its own options (--versions, --json) and --help
+        from .doctor import main as doctor_main
+        return doctor_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         if args.command == "study":            # it records its own command line in its report
