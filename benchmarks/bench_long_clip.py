@@ -298,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     before_rss_full = before_scrub["rss_end_mb"] + (n - before_scrub["proxy_done"]) * \
         before_scrub["proxy_bytes_per_frame"] / 2**20
     after_rss_full = after_scrub["rss_end_mb"] + max(after_scrub["proxy_cap_mb"] - after_scrub["proxy_mem_mb"], 0)
+    open_ratio = ((before_open['open_s'] + before_open['first_frame_s'])
+                  / (after_open['open_s'] + after_open['first_frame_s']))
     lines = [
         f"Run {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M UTC}: "
         f"`python benchmarks/bench_long_clip.py{' ' + ' '.join(argv if argv is not None else sys.argv[1:])}`.",
@@ -314,8 +316,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{before_open['open_s'] / open_s:.0f}× |",
         f"| open + `frame(0)` in a fresh process | {before_open['open_s'] + before_open['first_frame_s']:.2f} s | "
         f"{after_open['open_s'] + after_open['first_frame_s']:.3f} s | "
-        f"{(before_open['open_s'] + before_open['first_frame_s'])
-           / (after_open['open_s'] + after_open['first_frame_s']):.0f}× |",
+        f"{open_ratio:.0f}× |",
         f"| then `frame(n // 2)` (a seek) | {1e3 * before_open['middle_frame_s']:.0f} ms | "
         f"{1e3 * after_open['middle_frame_s']:.0f} ms | |",
         f"| scrubbing {scrub_s:g} s (`preview`, proxy building): previews | {before_scrub['previews']} | "
