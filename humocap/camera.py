@@ -53,13 +53,14 @@ def _number(value: object, name: str) -> float:
 
 
 def _size(value: object, name: str) -> int:
-    whole = isinstance(value, numbers.Integral) or (
-        isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer())
-    if isinstance(value, bool) or not whole:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            isinstance(value, numbers.Integral) or (math.isfinite(value) and float(value).is_integer())):
         raise HumocapError(f"{name}: expected a whole number of pixels, got {value!r}")
-    if int(value) < 1:
+    # typeshed's numbers.Real has no __int__ (its __trunc__ returns an "integral-like", not int)
+    pixels = int(value)  # type: ignore[call-overload]
+    if pixels < 1:
         raise HumocapError(f"{name}: expected at least 1 pixel, got {value!r}")
-    return int(value)
+    return pixels
 
 
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
@@ -108,8 +109,9 @@ class Camera:
     focal: float
     cx: float = None  # type: ignore[assignment]
     cy: float = None  # type: ignore[assignment]
-    rotation: np.ndarray = field(default=None)  # type: ignore[assignment]
-    translation: np.ndarray = field(default=None)  # type: ignore[assignment]
+    # None means "identity" / "zero": __post_init__ replaces it with a frozen array
+    rotation: np.ndarray = field(default=None)  # type: ignore[arg-type]
+    translation: np.ndarray = field(default=None)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -215,7 +217,9 @@ class Camera:
 
     def with_pose(self, rotation: npt.ArrayLike, translation: npt.ArrayLike) -> Camera:
         """A copy with other extrinsics (world→camera ``rotation`` and ``translation``)."""
-        return Camera(self.width, self.height, self.focal, self.cx, self.cy, rotation, translation)
+        # __post_init__ checks and converts any array-like (or None) to a frozen float64 array
+        return Camera(self.width, self.height, self.focal, self.cx, self.cy,
+                      rotation, translation)  # type: ignore[arg-type]
 
     # --------------------------------------------------------------- queries
     @property

@@ -123,7 +123,8 @@ def nlerp(q0: npt.ArrayLike, q1: npt.ArrayLike, t: npt.ArrayLike, *,
 
 
 # ----------------------------------------------------------------------------- many keys
-def _segments(key_times: np.ndarray, times: np.ndarray, extrapolate: str):
+def _segments(key_times: np.ndarray, times: np.ndarray,
+              extrapolate: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Segment index and local parameter in [0, 1] for each query time."""
     lo, hi = key_times[0], key_times[-1]
     if extrapolate == "raise":

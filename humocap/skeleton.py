@@ -134,15 +134,16 @@ class Skeleton:
     parents: np.ndarray
     offsets: np.ndarray
     euler_orders: tuple[str, ...] = ()
-    limits: np.ndarray = field(default=None)  # type: ignore[assignment]
+    # the array fields default to None, which __post_init__ replaces with a filled-in array
+    limits: np.ndarray = field(default=None)  # type: ignore[arg-type]
     segment_names: tuple[str, ...] = ()
-    segment_starts: np.ndarray = field(default=None)  # type: ignore[assignment]
-    segment_ends: np.ndarray = field(default=None)  # type: ignore[assignment]
-    segment_radii: np.ndarray = field(default=None)  # type: ignore[assignment]
+    segment_starts: np.ndarray = field(default=None)  # type: ignore[arg-type]
+    segment_ends: np.ndarray = field(default=None)  # type: ignore[arg-type]
+    segment_radii: np.ndarray = field(default=None)  # type: ignore[arg-type]
     symmetric: bool = True
     site_names: tuple[str, ...] = ()
-    site_joints: np.ndarray = field(default=None)  # type: ignore[assignment]
-    site_offsets: np.ndarray = field(default=None)  # type: ignore[assignment]
+    site_joints: np.ndarray = field(default=None)  # type: ignore[arg-type]
+    site_offsets: np.ndarray = field(default=None)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         names = tuple(str(n) for n in self.joint_names)
@@ -469,7 +470,7 @@ class Skeleton:
                         "is symmetric; pass symmetric=False to size the sides separately")
                 wanted[t] = float(value)
         for j, value in wanted.items():
-            current = np.linalg.norm(ends[j] - starts[j])
+            current = float(np.linalg.norm(ends[j] - starts[j]))
             if current == 0:
                 raise HumocapError(f"lengths[{self.joint_names[j]!r}]: this joint has no segment to resize")
             s = value / current

@@ -3,11 +3,8 @@
 The rules live in pyproject.toml (``[tool.ruff]``, ``[tool.mypy]``); ruff and mypy are in the
 ``test`` extra and its lock. Both run as subprocesses of this interpreter, from the
 repository's root, so the result is the same as ``python -m ruff check .`` and
-``python -m mypy`` typed there.
-
-The repository as a whole does not pass yet: those two tests are marked ``xfail(strict=True)``
-with what is left, so they run every time, and the day the code is clean they XPASS, which
-fails the run until the mark is removed. The files listed in ``CLEAN`` must pass already.
+``python -m mypy`` typed there. Both must pass: the whole repository for ruff, every file
+``[tool.mypy]`` lists for mypy.
 """
 
 from __future__ import annotations
@@ -19,9 +16,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-
-#: Files that pass ruff today and must keep passing (more join as the lead cleans up).
-CLEAN = ["humocap/doctor.py", "tests/conftest.py", "tests/browser", "tests/test_doctor.py", "tests/test_lint.py"]
 
 
 def run_tool(*argv: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -41,21 +35,11 @@ def report(proc: subprocess.CompletedProcess, what: str) -> str:
     return f"{what} found problems (exit {proc.returncode}; last {min(len(lines), 80)} lines):\n{shown}"
 
 
-def test_ruff_clean_files():
-    proc = run_tool("ruff", "check", "--no-cache", "--output-format", "concise", *CLEAN)
-    assert proc.returncode == 0, report(proc, "ruff on " + " ".join(CLEAN))
-
-
-@pytest.mark.xfail(strict=True, reason="the code has 52 ruff findings left (see the env helper's report): "
-                   "19 I001, 9 UP037, 5 E501, 5 B007, 4 UP035, 3 UP017, 3 UP033, 2 E731, 2 F401, 1 E741")
 def test_ruff_whole_repository():
     proc = run_tool("ruff", "check", "--no-cache", "--output-format", "concise", "--statistics", ".")
     assert proc.returncode == 0, report(proc, "ruff check .")
 
 
-@pytest.mark.xfail(strict=True, reason="the math modules have 42 mypy errors left (see the env helper's "
-                   "report): 17 arg-type, 6 unused-ignore, 4 index, 3 var-annotated, 3 operator, 3 assignment, "
-                   "2 misc, 2 call-overload, 1 return-value, 1 attr-defined")
 def test_mypy_math_modules():
     proc = run_tool("mypy", "--no-incremental", "--cache-dir", "/dev/null")
     assert proc.returncode == 0, report(proc, "mypy (files from [tool.mypy] in pyproject.toml)")

@@ -38,6 +38,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 from ..errors import HumocapError
 
@@ -348,9 +349,10 @@ def _commit(tmp: Path, target: Path, expect: object) -> int:
             os.replace(tmp, target)
     else:
         with file_lock(target):
+            seen = cast("FileStamp | None", expect)      # not _UNCHECKED: the caller's stamp or None
             found = FileStamp.of(target)
-            if found is not None and not (expect is not None and expect.same_content(found)):
-                raise WriteConflict(target, expect, found)        # type: ignore[arg-type]
+            if found is not None and not (seen is not None and seen.same_content(found)):
+                raise WriteConflict(target, seen, found)
             os.replace(tmp, target)
     _fsync_dir(_directory(target))
     return mtime_ns

@@ -73,7 +73,7 @@ import numpy as np
 
 from .._version import __version__
 from ..errors import HumocapError
-from ..interpolation import METHODS
+from ..interpolation import METHODS, check_method
 from ..motion import NEAR_HALF_TURN, KeyframeSet, Motion
 from ..rotations import make_continuous, quat_angle
 from ..skeleton import Skeleton, forward_kinematics
@@ -161,7 +161,7 @@ def _sampled(motion: Motion | KeyframeSet, method: str | None) -> tuple[np.ndarr
         if not len(motion):
             raise HumocapError("motion: the KeyframeSet has no keys")
         if method not in (None, "slerp"):
-            return np.arange(motion.n_frames, dtype=float), motion.interpolate(method)
+            return np.arange(motion.n_frames, dtype=float), motion.interpolate(check_method(method))
         frames = _key_frames(motion)
         return frames, motion.interpolate("slerp", frames=frames)
     if not isinstance(motion, Motion):
@@ -236,10 +236,10 @@ def _document(skeleton: Skeleton, motion: Motion, frames: np.ndarray) -> tuple[d
                       "rotation": _gltf_from_quat(rotations[0, j]).tolist()})
         if j:
             nodes[skeleton.parents[j]].setdefault("children", []).append(j)
-    meshes = []
+    meshes: list[dict[str, object]] = []
     sides = _sides(skeleton)
     used = sorted(set(sides.tolist()))                       # materials only where used
-    for j, side in zip(np.flatnonzero(skeleton.segment_radii > 0), sides):
+    for j, side in zip(np.flatnonzero(skeleton.segment_radii > 0).tolist(), sides):
         positions, normals, triangles = _capsule(skeleton.segment_starts[j], skeleton.segment_ends[j],
                                                  skeleton.segment_radii[j])
         index_type = np.uint16 if len(positions) <= 0xFFFF else np.uint32
@@ -254,9 +254,10 @@ def _document(skeleton: Skeleton, motion: Motion, frames: np.ndarray) -> tuple[d
                        "primitives": [primitive]})
 
     time_input = binary.add(times, bounds=True)
-    samplers, channels = [], []
+    samplers: list[dict[str, object]] = []
+    channels = []
     outputs = [("rotation", j, _gltf_from_quat(rotations[:, j])) for j in range(len(skeleton))]
-    outputs += [("translation", j, local[:, j]) for j in np.flatnonzero(moving)]
+    outputs += [("translation", j, local[:, j]) for j in np.flatnonzero(moving).tolist()]
     for path, j, values in outputs:
         channels.append({"sampler": len(samplers), "target": {"node": int(j), "path": path}})
         samplers.append({"input": time_input, "interpolation": "LINEAR",

@@ -53,9 +53,9 @@ import math
 import operator
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, NoReturn, cast
 
 import numpy as np
 
@@ -257,7 +257,8 @@ def _skeleton(r: _Reader, d: Any) -> Skeleton:
     joints = r.listof(r.get(d, "joints", "skeleton"), "skeleton.joints")
     if not joints:
         raise r.fail("skeleton.joints", "expected at least one joint")
-    names, parents, offsets, orders, limits = [], [], [], [], []
+    names: list[str] = []
+    parents, offsets, orders, limits = [], [], [], []
     seg_names, starts, ends, radii = [], [], [], []
     for i, j in enumerate(joints):
         w = f"skeleton.joints[{i}]"
@@ -405,7 +406,9 @@ def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int =
     to :func:`_key_errors`, which names the field."""
     n, nj = len(entries), len(names)
     per_joint = operator.itemgetter(*names) if nj > 1 else (lambda d: (d[names[0]],))
-    frames, roots, quat_rows, euler_rows, entered = [], [], [], [], []
+    frames, roots, entered = [], [], []
+    quat_rows: list[Any] = []
+    euler_rows: list[Any] = []
     for k, entry in enumerate(entries):
         try:
             frame, rot, eul = entry["frame"], entry["rotations"], entry.get("euler")
@@ -489,7 +492,7 @@ def _numbers(rows: list, width: int) -> np.ndarray | None:
     return a if np.isfinite(a).all() else None
 
 
-def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int, offset: int) -> None:
+def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int, offset: int) -> NoReturn:
     """Raise the error of the first irregular key from ``start`` on, naming its field
     (``entries[k]`` is ``keys[offset + k]``)."""
     for k in range(start, len(entries)):
@@ -531,7 +534,8 @@ def _build(d: _Document, r: _Reader) -> KeyframeSet:
             made = Pose.batch(d.skeleton, ks.roots[rows], ks.quats[rows], euler, name="keys")
             for k, pose in zip(rows.tolist(), made):
                 poses[k] = pose
-        out.update(zip(ks.frames.tolist(), poses))
+        # every key is in exactly one of the two row sets above, so no None is left
+        out.update(zip(ks.frames.tolist(), cast("list[Pose]", poses)))
     except HumocapError as exc:  # the checks above cover these; kept so nothing leaves unnamed
         raise r.fail("keys", str(exc)) from None
     return out
@@ -544,6 +548,9 @@ def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> Key
 
 
 _WS = re.compile(r"[ \t\n\r]*")
+#: ``_ws(text, i).end()``: the first non-blank at or after ``i``.  The pattern matches the
+#: empty string, so the match is never None.
+_ws = cast("Callable[[str, int], re.Match[str]]", _WS.match)
 _CHUNK = 2048                 # keys parsed to Python objects at a time while streaming
 
 
@@ -553,8 +560,9 @@ def _stream(text: str, r: _Reader) -> tuple[dict, _Keys] | None:
     not a tree of 10⁸ floats).  For the layout humocap writes (the skeleton before the
     keys); None for anything else or anything wrong, which :func:`loads` then parses
     whole and reports exactly as ``json`` and :func:`_validate` do."""
-    scan = json.JSONDecoder(parse_int=_parse_int).scan_once
-    ws = _WS.match
+    # scan_once (the C scanner, set in __init__) is not in typeshed's JSONDecoder
+    scan = json.JSONDecoder(parse_int=_parse_int).scan_once  # type: ignore[attr-defined]
+    ws = _ws
     try:
         i = ws(text, 0).end()
         if text[i] != "{":
@@ -590,7 +598,7 @@ def _stream(text: str, r: _Reader) -> tuple[dict, _Keys] | None:
 
 
 def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int]:
-    ws = _WS.match
+    ws = _ws
     parts, chunk, done = [], [], 0
     i = ws(text, i + 1).end()
     if text[i] == "]":

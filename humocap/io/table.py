@@ -130,7 +130,9 @@ def save_csv(path: str | os.PathLike, motion: Motion, *, degrees: bool = True) -
         angles = np.radians(angles)
     header = ["frame", "time_s"] + [f"{names[0]}.{c}" for c in _POSITION]
     header += [f"{names[j]}.{c}" for j in moving for c in _POSITION]
-    columns = [motion.root_positions] + [motion.offsets[:, j] for j in moving]
+    columns = [motion.root_positions]
+    if motion.offsets is not None:                                  # else no joint moves
+        columns += [motion.offsets[:, j] for j in moving]
     for j, name in enumerate(names):
         header += [f"{name}.{c}" for c in _QUAT + _euler_columns(sk.euler_orders[j], unit)]
         columns += [motion.rotations[:, j], angles[:, j]]
@@ -287,7 +289,8 @@ def _numbers(path: str, rows, header: list[str], limit: int) -> tuple[np.ndarray
     """The rows after the header as floats (F, width) and their 1-based line numbers; blank
     lines are skipped; more than ``limit`` rows are refused before they are kept."""
     width = len(header)
-    out, lines = [], []
+    out: list[np.ndarray] = []
+    lines = []
     while (row := _next_row(path, rows)) is not None:
         line = rows.line_num
         if not row or (len(row) == 1 and not row[0].strip()):

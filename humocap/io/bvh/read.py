@@ -150,8 +150,7 @@ def _number(tokens: _Tokens, word: str, line: int, what: str) -> float:
 
 
 def _parse_hierarchy(tokens: _Tokens) -> list[_Joint]:
-    word = tokens.peek()
-    if word is None:
+    if tokens.peek() is None:
         raise tokens.fail("the file is empty; expected HIERARCHY", 1)
     tokens.keyword("HIERARCHY", "HIERARCHY at the start of a BVH file")
     joints: list[_Joint] = []
@@ -176,16 +175,16 @@ def _parse_hierarchy(tokens: _Tokens) -> list[_Joint]:
                               f"{j.line}); expected '}}' first", line)
         else:
             raise tokens.fail(f"expected {where}, got {word!r}", line)
-    word = tokens.peek()
-    if word is None:
+    nxt = tokens.peek()
+    if nxt is None:
         raise tokens.fail("expected MOTION after the joint hierarchy, but the file ends",
                           tokens.last_line)
-    if word[0] == "}":
+    if nxt[0] == "}":
         raise tokens.fail("unbalanced braces: a '}' too many after the joint hierarchy; "
-                          "expected MOTION", word[1])
-    if word[0].upper() == "ROOT":
+                          "expected MOTION", nxt[1])
+    if nxt[0].upper() == "ROOT":
         raise tokens.fail("expected MOTION after the joint hierarchy, got a second ROOT "
-                          "(files with several skeletons are not supported)", word[1])
+                          "(files with several skeletons are not supported)", nxt[1])
     line = tokens.keyword("MOTION", "MOTION after the joint hierarchy")
     if tokens.pending and tokens.pending[-1][1] == line:
         raise tokens.fail("expected nothing after MOTION on its line, got "
@@ -357,7 +356,8 @@ def _guess_scale(path: str, height: float) -> tuple[str, float]:
 def _nice_fps(frame_time: float, written: str) -> float:
     raw = 1.0 / frame_time
     try:
-        half_unit = 0.5 * 10.0 ** Decimal(written).as_tuple().exponent
+        exponent = Decimal(written).as_tuple().exponent          # 'n', 'N', 'F': NaN, sNaN, infinity
+        half_unit = 0.5 * 10.0 ** exponent if isinstance(exponent, int) else 0.0
     except (InvalidOperation, TypeError, OverflowError):
         half_unit = 0.0
     near = [r for r in NICE_FPS
@@ -531,7 +531,7 @@ def _build(joints: list[_Joint], values: np.ndarray, metres: float, up_axis: str
         cols = [j for j, o in enumerate(orders) if o == order]
         quats[:, cols] = quat_from_euler(angles[:, cols], order, degrees=True)
     offsets = np.array([j.offset for j in joints])
-    moving = (pos_cols >= 0).any(axis=1)
+    moving = np.any(pos_cols >= 0, axis=1)
     local = np.where(moving[None, :, None], padded[:, pos_cols], offsets[None])  # (F, J, 3)
     children = {}
     for j in range(n - 1, 0, -1):

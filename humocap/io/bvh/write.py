@@ -90,7 +90,11 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion, *,
     for j in joint_order:
         channels[j] = [_ROTATIONS[a] for a in orders[j]]
         if moving[j]:
-            columns.append(motion.root_positions if j == 0 else motion.offsets[:, j])
+            if j == 0:
+                columns.append(motion.root_positions)
+            else:
+                assert motion.offsets is not None       # only the offsets make a joint other than the root move
+                columns.append(motion.offsets[:, j])
             channels[j] = list(CHANNEL_NAMES[:3]) + channels[j]
         columns.append(angles[:, j])
     values = np.round(np.concatenate(columns, axis=1), int(precision)) + 0.0

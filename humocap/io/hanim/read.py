@@ -528,15 +528,15 @@ def _scene(reader: _Reader, root: _El, skeleton: Skeleton) -> _FileScene:
     unmatched: list[str] = []
     moving_dropped: list[str] = []
     for el in doc.interpolators:
-        rotation = el.tag == "OrientationInterpolator"
-        kind = "rotation" if rotation else "translation"
+        is_rotation = el.tag == "OrientationInterpolator"
+        kind = "rotation" if is_rotation else "translation"
         label = el.attrs.get("DEF") or f"{el.tag} at line {el.line}"
         file_joint = _driven_joint(el, doc, names, file_names, kind)
         if not file_joint:
             unmatched.append(f"{label}: drives no joint {kind} that could be identified")
             continue
         keys = reader.numbers(el, "key")
-        values = reader.numbers(el, "keyValue", 4 if rotation else 3)
+        values = reader.numbers(el, "keyValue", 4 if is_rotation else 3)
         if len(keys) != len(values):
             raise reader.fail(el, "keyValue", f"has {len(values)} values for {len(keys)} keys")
         if np.any(np.diff(keys) < 0):
@@ -546,7 +546,7 @@ def _scene(reader: _Reader, root: _El, skeleton: Skeleton) -> _FileScene:
             dropped.append(file_joint)
             if len(keys):
                 moving_dropped.append(file_joint)
-        elif not rotation and target != skeleton.joint_names[0]:
+        elif not is_rotation and target != skeleton.joint_names[0]:
             unmatched.append(f"{label}: translation of {target} (only the root translates in humocap)")
         elif not len(keys):
             unmatched.append(f"{label}: has no keys")
@@ -554,8 +554,8 @@ def _scene(reader: _Reader, root: _El, skeleton: Skeleton) -> _FileScene:
             unmatched.append(f"{label}: {target} {kind} is already driven by "
                              f"{used[target, kind].el.attrs.get('DEF', 'another interpolator')}")
         else:
-            used[target, kind] = _Interp(el, rotation, keys,
-                                         _quats_from_sfrotation(values) if rotation else values,
+            used[target, kind] = _Interp(el, is_rotation, keys,
+                                         _quats_from_sfrotation(values) if is_rotation else values,
                                          _cycle_interval(reader, doc, el))
     return _FileScene(doc.meta, centers, static, used, dropped, moving_dropped, unmatched)
 

@@ -63,7 +63,7 @@ import numpy as np
 from ... import _quat
 from ..._version import __version__
 from ...errors import HumocapError
-from ...interpolation import METHODS
+from ...interpolation import check_method
 from ...motion import KeyframeSet, Motion
 from ...rotations import axis_angle_from_quat
 from ...skeleton import Skeleton, forward_kinematics
@@ -289,23 +289,25 @@ def _densify(times: np.ndarray, curve: np.ndarray, tolerance: float,
 
 def _from_keys(skeleton: Skeleton, keys: KeyframeSet, method: str, angle_tolerance: float,
                position_tolerance: float) -> _Animation:
-    if method not in METHODS:
-        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    how = check_method(method)                   # a Method: the checked name
     if len(keys) == 0:
         raise HumocapError("keys: this KeyframeSet has no keys to export")
-    motion = keys.interpolate(method)
+    motion = keys.interpolate(how)
     frames = np.array(keys.frames, dtype=float)
     # humocap's slerp replays exactly: tolerance only guards the float noise there
-    tol = max(angle_tolerance, 1e-9) if method != "slerp" else 1e-9
-    rotations = {j: _densify(frames, motion.rotations[:, j], tol,
-                             lambda t, j=j: keys.interpolate(method, frames=t).rotations[:, j])
-                 for j in range(len(skeleton))}
+    tol = max(angle_tolerance, 1e-9) if how != "slerp" else 1e-9
+
+    def replay(j: int) -> Callable[[np.ndarray], np.ndarray]:
+        """Joint ``j``'s rotations as humocap interpolates them, at frames ``t``."""
+        return lambda t: keys.interpolate(how, frames=t).rotations[:, j]
+
+    rotations = {j: _densify(frames, motion.rotations[:, j], tol, replay(j)) for j in range(len(skeleton))}
     translation = motion.root_positions - skeleton.offsets[0]
     noise = 1e-12 * max(1.0, float(np.abs(translation).max()))   # float noise of the linear replay
-    ptol = max(position_tolerance, noise) if method == "spline" else noise
+    ptol = max(position_tolerance, noise) if how == "spline" else noise
     root = _densify(frames, translation, ptol)
     info = [f"humocap.fps={keys.fps!r}", f"humocap.n_frames={keys.n_frames}",
-            "humocap.source=key frames", f"humocap.method={method}",
+            "humocap.source=key frames", f"humocap.method={how}",
             "humocap.key_frames=" + " ".join(str(f) for f in keys.frames)]
     return _Animation(max(keys.n_frames - 1, 1), keys.fps, rotations, {0: root}, info)
 
