@@ -1,0 +1,310 @@
+"""Benchmark: the 2D-target fit (``humocap.fit``) on a synthetic oracle from real motion capture,
+and the speed of one drag update against scipy's ``least_squares``.
+
+**Oracle.**  Every clip in ``../shared/data/bvh`` is retargeted onto the humanoid
+(``humocap.retarget.retarget``); 20 frames each, evenly spaced, at least 0.6 s from the
+ends (so that keys 0.6 s before and after exist: the *neighbouring keys*, taken as the
+retargeted truth there, as if the user had posed them).  Per frame a random camera:
+1920×1080, f uniform in 1000–1500 px, 2.5–6 m from the root, yaw uniform, height
+0.3–2.2 m, looking at the root (redrawn until every joint and site is inside the
+image).  The truth's joints (16) or joints and sites (28) are projected, Gaussian noise
+σ ∈ {0, 2, 5} px added.  Starts: the truth with every Euler angle moved 20° (random sign),
+the root turned 20° about a random axis and moved 0.1 m.
+
+* **true flips**: fit with ``flips="keep"``; limbs whose depth branch differs from the
+  truth's are flipped (``humocap.fit.flip``) and the pose refitted.
+* **noise floor**: the same solver started at the truth (true flips).
+* **auto flips**: ``flips="auto"`` with the two neighbouring keys.
+* **flip ranking**: ``depth_alternatives`` (with the neighbours) on the true-flip fit;
+  a limb counts when its two branches put its end more than 30 mm apart.
+
+Limits: the anatomical table (``humocap.fit.limits``), widened per frame to admit the
+retargeted truth where it lies beyond it (the retarget's wrist and ankle twists often
+do; the share of frames is reported).  Metrics over the 16 joints: reprojection RMS
+(px, over the targets), root-relative MPJPE and PA-MPJPE (mm; Procrustes with scale,
+rotation and translation, SVD).  Medians over frames.
+
+**Speed.**  A drag update: from a fitted pose (warm start, ``flips="keep"``, tol 1e-3),
+one target (``l_wrist``) moved 15 px; median over rounds, against
+``scipy.optimize.least_squares`` (trf, numerical Jacobian) on the same cost (squared
+pixels plus the same prior, same parametrisation), interleaved.
+
+Run:  PYTHONPATH=. python benchmarks/bench_fit.py [--quick] [--write]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.optimize import least_squares
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import humocap  # noqa: E402
+from humocap import _quat, forward_kinematics  # noqa: E402
+from humocap.camera import Camera  # noqa: E402
+from humocap.fit import depth_alternatives, fit_pose, flip  # noqa: E402
+from humocap.fit.limits import anatomical_limits  # noqa: E402
+from humocap.io import bvh  # noqa: E402
+from humocap.retarget import retarget  # noqa: E402
+from humocap.rotations import euler_from_quat_per_joint  # noqa: E402
+from results import machine_info, publish  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+if not DATA.exists():
+    DATA = Path("/work/shared/data")
+GAP_S = 0.6
+W, H = 1920, 1080
+
+
+def pa_mpjpe(x: np.ndarray, y: np.ndarray) -> float:
+    """Mean distance after the similarity (scale, rotation, translation) that best maps x onto y."""
+    mx, my = x.mean(0), y.mean(0)
+    a, b = x - mx, y - my
+    u, s, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt))
+    s[-1] *= d
+    u[:, -1] *= d
+    r = u @ vt
+    scale = s.sum() / np.sum(a * a)
+    return float(np.mean(np.linalg.norm(scale * a @ r - b, axis=1)))
+
+
+def world_points(sk, pose):
+    _, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
+    return sk.point_positions(tf)
+
+
+def random_camera(rng, root, points):
+    for _ in range(200):
+        f = rng.uniform(1000, 1500)
+        d = rng.uniform(2.5, 6.0)
+        yaw = rng.uniform(0, 2 * np.pi)
+        eye = np.array([root[0] + d * np.sin(yaw), rng.uniform(0.3, 2.2), root[2] + d * np.cos(yaw)])
+        cam = Camera(W, H, f).look_at(eye, root)
+        uv = cam.project(points)
+        if np.all(np.isfinite(uv)) and np.all((uv > 8) & (uv < [W - 9, H - 9])):
+            return cam
+    raise RuntimeError("no camera sees the whole body")
+
+
+def perturbed(sk, pose, rng, deg=20.0):
+    e = pose.euler_angles(sk).copy()
+    e[1:] += np.radians(deg) * rng.choice([-1.0, 1.0], size=e[1:].shape)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    q0 = _quat.multiply(_quat.from_rotvec(np.radians(deg) * axis), pose.rotations[0])
+    e[0] = humocap.rotations.euler_from_quat(q0, sk.euler_orders[0])
+    step = rng.normal(size=3)
+    return humocap.Pose.from_euler(sk, pose.root_position + 0.1 * step / np.linalg.norm(step), e)
+
+
+def truth_branches(sk, cam, pose, limbs_):
+    return {n: humocap.fit.branch(sk, cam, pose, n) for n in limbs_}
+
+
+def true_flip_fit(sk, cam, targets, start, truth, lim, rounds=3):
+    r = fit_pose(sk, cam, targets, init=start, limits=lim, flips="keep")
+    for _ in range(rounds):
+        want = truth_branches(sk, cam, truth, r.branches)
+        wrong = [n for n in r.branches if r.branches[n] != want[n]]
+        if not wrong:
+            break
+        pose = r.pose
+        for n in wrong:                         # parents first (branches are listed so)
+            if humocap.fit.branch(sk, cam, pose, n) != want[n]:
+                pose = flip(pose, n, sk, cam)
+        r = fit_pose(sk, cam, targets, init=pose, limits=lim, flips="keep")
+    return r
+
+
+def metrics(sk, fit, truth_pts, targets_uv, idx):
+    x = world_points(sk, fit.pose)[:len(sk)]
+    y = truth_pts[:len(sk)]
+    mpjpe = np.mean(np.linalg.norm((x - x[0]) - (y - y[0]), axis=1)) * 1000
+    return fit.rms_px, mpjpe, pa_mpjpe(x, y) * 1000
+
+
+def oracle(quick: bool, seed: int = 7):
+    rng = np.random.default_rng(seed)
+    rows = []            # (clip, sigma, points, kind, rms, mpjpe, pa)
+    ranking = []         # (clip, correct, distinct)
+    widened = []
+    clips = sorted((DATA / "bvh").glob("*.bvh"))
+    n_frames = 3 if quick else 20
+    for path in clips:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            motion = retarget(bvh.load(path)[1])
+        sk = motion.skeleton
+        gap = int(round(GAP_S * motion.fps))
+        frames = np.linspace(gap, len(motion) - 1 - gap, n_frames).astype(int)
+        base = anatomical_limits(sk)
+        for f in frames:
+            truth = humocap.Pose.from_euler(sk, motion.root_positions[f], euler_from_quat_per_joint(
+                motion.rotations[f], sk.euler_orders))
+            nbrs = [humocap.Pose.from_euler(sk, motion.root_positions[g], euler_from_quat_per_joint(
+                motion.rotations[g], sk.euler_orders)) for g in (f - gap, f + gap)]
+            pts = world_points(sk, truth)
+            cam = random_camera(rng, motion.root_positions[f], pts)
+            e = truth.euler
+            lim = base.copy()
+            lim[..., 0] = np.minimum(lim[..., 0], e - 1e-9)
+            lim[..., 1] = np.maximum(lim[..., 1], e + 1e-9)
+            widened.append(bool(np.any(lim != base)))
+            start = perturbed(sk, truth, rng)
+            uv_true = cam.project(pts)
+            for sigma in (0.0, 2.0, 5.0):
+                noisy = uv_true + rng.normal(0, sigma, uv_true.shape)
+                noisy = np.clip(noisy, 0, [W - 1, H - 1])
+                for label, n_pts in (("joints", len(sk)), ("joints+sites", len(pts))):
+                    tg = np.full_like(noisy, np.nan)
+                    tg[:n_pts] = noisy[:n_pts]
+                    fit = true_flip_fit(sk, cam, tg, start, truth, lim)
+                    rows.append((path.stem, sigma, label, "true flips", *metrics(sk, fit, pts, tg, n_pts)))
+                    floor = true_flip_fit(sk, cam, tg, truth, truth, lim)
+                    rows.append((path.stem, sigma, label, "noise floor", *metrics(sk, floor, pts, tg, n_pts)))
+                    if sigma == 2.0 and label == "joints+sites":
+                        auto = fit_pose(sk, cam, tg, init=start, limits=lim, flips="auto", neighbours=nbrs)
+                        rows.append((path.stem, sigma, label, "auto flips", *metrics(sk, auto, pts, tg, n_pts)))
+                        alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=nbrs, limits=lim)
+                        want = truth_branches(sk, cam, truth, alts)
+                        for limb, pair in alts.items():
+                            if len(pair) < 2:
+                                continue
+                            ends = [world_points(sk, a.pose)[sk.point_names.index(a.end)] for a in pair]
+                            distinct = np.linalg.norm(ends[0] - ends[1]) > 0.03
+                            ranking.append((path.stem, pair[0].branch == want[limb], distinct))
+        print(f"  {path.stem}: done", flush=True)
+    return rows, ranking, widened
+
+
+def drag_speed(rounds: int):
+    sk = humocap.Skeleton.humanoid()
+    cam = Camera.default(1920, 1080)
+    pose = humocap.Pose.rest(sk).with_joint(sk, "l_elbow", [-60, 0, 0], degrees=True) \
+        .with_joint(sk, "r_shoulder", [-30, 0, -20], degrees=True)
+    uv = cam.project(world_points(sk, pose))
+    base = fit_pose(sk, cam, uv, init=pose, flips="keep")
+    moved = uv.copy()
+    moved[sk.index("l_wrist")] += [15.0, -10.0]
+
+    from humocap.fit import _setup
+    from humocap.fit._model import model_for, project
+    model = model_for(sk)
+    lim = anatomical_limits(sk)
+    st0 = _setup.state_from_pose(model, base.pose)
+    idx = np.arange(model.n_points)
+    prior = 0.1
+
+    def residuals(x):
+        t = x[:3][None]
+        q = _quat.multiply(_quat.from_rotvec(x[3:6]), st0.q[0])[None]
+        e = st0.e.copy()
+        e[0, 1:] = x[6:].reshape(-1, 3)
+        P, Wr, _ = model.fk(t, q, e)
+        r = project(cam, model.points(P, Wr, idx))[0][0] - moved
+        return np.concatenate([r.ravel(), prior * (x[:3] - st0.t[0]), prior * x[3:6],
+                               prior * (x[6:] - st0.e[0, 1:].ravel())])
+
+    x0 = np.concatenate([st0.t[0], np.zeros(3), st0.e[0, 1:].ravel()])
+    lo = np.concatenate([np.full(6, -np.inf), np.minimum(lim[1:, :, 0].ravel(), x0[6:])])
+    hi = np.concatenate([np.full(6, np.inf), np.maximum(lim[1:, :, 1].ravel(), x0[6:])])
+    ours, theirs = [], []
+    r_ours = r_theirs = None
+    for _ in range(rounds):
+        t = time.perf_counter()
+        r_ours = fit_pose(sk, cam, moved, init=base.pose, flips="keep", tol=1e-3)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        r_theirs = least_squares(residuals, x0, bounds=(lo, hi), method="trf")
+        theirs.append(time.perf_counter() - t)
+    rms_theirs = float(np.sqrt(np.mean(np.sum(residuals(r_theirs.x)[:2 * len(idx)].reshape(-1, 2) ** 2, -1))))
+    return np.array(ours), np.array(theirs), r_ours, rms_theirs, r_theirs.nfev
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--write", action="store_true")
+    ap.add_argument("--skip-oracle", action="store_true")
+    args = ap.parse_args()
+    failed: list[str] = []
+    body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}",
+            f"; load average {open('/proc/loadavg').read().split()[0]}", ""]
+    ours, theirs, r_ours, rms_theirs, nfev = drag_speed(8 if args.quick else 40)
+    med = np.median(ours) * 1000
+    body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3)", "",
+             "| solver | median ms | p90 ms | RMS px |", "|---|---|---|---|",
+             f"| `fit_pose` (LM, analytic Jacobian) | {med:.1f} | {np.percentile(ours, 90) * 1000:.1f} | {r_ours.rms_px:.2f} |",
+             f"| scipy `least_squares` (trf, numeric Jacobian, {nfev} evaluations) | {np.median(theirs) * 1000:.1f} | "
+             f"{np.percentile(theirs, 90) * 1000:.1f} | {rms_theirs:.2f} |", "",
+             f"ratio scipy / ours: {np.median(theirs) / np.median(ours):.1f}×; target ≤ 20 ms median (goal 10 ms): "
+             f"{'PASS' if med <= 20 else 'FAIL'}", ""]
+    if med > 20:
+        failed.append(f"drag update median {med:.1f} ms > 20 ms")
+    if not args.skip_oracle:
+        rows, ranking, widened = oracle(args.quick)
+        body += oracle_tables(rows, ranking, widened, failed)
+    publish("## Assisted posing: 2D-target fit (bench_fit.py)", body, failed, args.write)
+
+
+def oracle_tables(rows, ranking, widened, failed):
+    import collections
+    out = [f"**Synthetic oracle**: {len(set(r[0] for r in rows))} clips, "
+           f"{sum(1 for r in rows if r[1] == 0 and r[2] == 'joints' and r[3] == 'true flips')} frames; "
+           f"limits widened to admit the truth on {np.mean(widened) * 100:.0f} % of frames. "
+           "Medians over frames; noise floor = the solver started at the truth.", "",
+           "| σ px | targets | start | RMS px | MPJPE mm | PA-MPJPE mm | floor RMS px | floor MPJPE mm | floor PA-MPJPE mm | PA / floor |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    group = collections.defaultdict(list)
+    for r in rows:
+        group[(r[1], r[2], r[3])].append(r[4:])
+    for sigma in (0.0, 2.0, 5.0):
+        for label in ("joints", "joints+sites"):
+            floor = np.median(np.array(group[(sigma, label, "noise floor")]), axis=0)
+            for kind in ("true flips", "auto flips"):
+                if (sigma, label, kind) not in group:
+                    continue
+                m = np.median(np.array(group[(sigma, label, kind)]), axis=0)
+                ratio = m[2] / floor[2] if floor[2] > 0 else float("nan")
+                out.append(f"| {sigma:g} | {label} | {kind} | {m[0]:.2f} | {m[1]:.1f} | {m[2]:.1f} | {floor[0]:.2f} | "
+                           f"{floor[1]:.1f} | {floor[2]:.1f} | {ratio:.2f} |")
+                if sigma == 0 and kind == "true flips" and m[1] >= 1.0:
+                    failed.append(f"σ=0 true flips ({label}): MPJPE {m[1]:.2f} mm ≥ 1 mm")
+                if sigma == 2 and kind == "true flips":
+                    if m[0] > 2.5:
+                        failed.append(f"σ=2 ({label}): RMS {m[0]:.2f} px > 2.5")
+                    if m[2] > 30 or ratio > 1.25:
+                        failed.append(f"σ=2 ({label}): PA-MPJPE {m[2]:.1f} mm (floor {floor[2]:.1f}, ×{ratio:.2f}); "
+                                      "target ≤ 30 mm and ≤ 1.25× floor")
+                if sigma == 2 and kind == "auto flips" and m[2] > 40:
+                    failed.append(f"σ=2 auto flips: PA-MPJPE {m[2]:.1f} mm > 40")
+    out.append("")
+    out.append("Per clip, σ = 2 px, joints+sites (median PA-MPJPE mm: true flips / noise floor / auto flips):")
+    out.append("")
+    for clip in sorted(set(r[0] for r in rows)):
+        vals = []
+        for kind in ("true flips", "noise floor", "auto flips"):
+            v = [r[6] for r in rows if r[0] == clip and r[1] == 2.0 and r[2] == "joints+sites" and r[3] == kind]
+            vals.append(f"{np.median(v):.1f}" if v else "–")
+        out.append(f"- {clip}: {' / '.join(vals)}")
+    out.append("")
+    distinct = [c for _, c, d in ranking if d]
+    share = np.mean(distinct) * 100 if distinct else float("nan")
+    out.append(f"**Flip ranking** with neighbouring keys (±{GAP_S} s): true branch first on {share:.1f} % of "
+               f"{len(distinct)} limbs whose branches differ by > 30 mm ({np.mean([c for _, c, _ in ranking]) * 100:.1f} % "
+               f"of all {len(ranking)}); target ≥ 95 %.")
+    if not distinct or share < 95:
+        failed.append(f"flip ranking {share:.1f} % < 95 %")
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,453 @@
+"""Depth ambiguity: the mirror solutions of limbs that project to the same pixels.
+
+One job: list, rank and apply the depth alternatives of a fitted pose.
+
+A **limb** is a joint that moves one segment with one end point: a joint with a single
+child joint (hip → knee, knee → ankle, shoulder → elbow, elbow → wrist), or a joint
+without child joints whose segment carries sites (ankle → toe, wrist → finger tip,
+skullbase → top of the head: the site farthest from the joint).  Seen from the camera
+centre C, the end point B lies on its camera ray ``C + s d``; the sphere of the
+segment's length about the joint's centre A meets that ray twice, at ``s_B`` and at
+``2 s_A - s_B`` (``s_A = (A - C)·d``, the foot of the perpendicular from A).  The
+limb's **branch** is ``"far"`` when its end is farther along the ray than that foot
+(``s_B > s_A``), else ``"near"``.  A **flip** moves the end to the other intersection by
+the smallest rotation of the joint, and carries the limbs below along keeping their own
+branches (each next end is put back on its ray at its segment's length from the moved
+joint).  So the joints and the chain's end points keep their pixels exactly; other sites
+of a segment (the heel, a knuckle, the ears) turn with it and move slightly; when a
+lower segment cannot reach its ray any more the flip is marked ``exact=False``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _quat
+from ..errors import HumocapError
+from ..motion import Pose
+from ..rotations import continuous_euler, quat_from_matrix
+from ._lm import State, evaluate, solve
+from ._model import Model
+from . import _setup
+
+__all__ = ["DepthAlternative", "limbs", "branch", "flip", "depth_alternatives",
+           "flip_state", "branches_of_state", "choose_flips", "score_terms",
+           "KAPPA_LIMIT", "KAPPA_PRIOR", "KAPPA_NEIGHBOURS"]
+
+#: Ranking weights (px² per rad²) of a raw flip's limit violation, its distance to the
+#: prior pose and its bone directions' distance to the neighbouring keys.
+KAPPA_LIMIT = 2000.0
+KAPPA_PRIOR = 100.0
+KAPPA_NEIGHBOURS = 2000.0
+
+
+@dataclass(frozen=True)
+class DepthAlternative:
+    """One depth branch of one limb, with the costs that rank it.
+
+    Attributes
+    ----------
+    limb : str
+        The joint that moves the limb's segment.
+    end : str
+        The end point (joint or site) whose depth is ambiguous.
+    branch : str
+        ``"near"`` or ``"far"``: the end nearer or farther along its camera ray than the
+        foot of the perpendicular from the joint (see the module documentation).
+    pose : Pose
+        The whole pose with this branch (refitted to the targets when ranked with
+        ``refit=True``).
+    current : bool
+        Whether this is the branch of the pose that was given.
+    rms_px : float
+        Reprojection RMS of this pose over the targets.
+    limit_deg : float
+        How far (degrees, summed over angles) the raw flip goes beyond the joint limits.
+    prior_deg : float
+        Geodesic angle (degrees, summed over the limb's joints) from the prior pose.
+    neighbours_deg : float
+        Mean angle (degrees) between the limb's bone directions and those of the
+        neighbouring keys (NaN without neighbours).
+    score : float
+        The ranking cost (lower is better; px²): the fit's cost plus the weighted squares
+        of the three angles above.
+    exact : bool
+        Whether the flip keeps every joint's and chain end's projection.
+    """
+
+    limb: str
+    end: str
+    branch: str
+    pose: Pose = field(repr=False)
+    current: bool
+    rms_px: float
+    limit_deg: float
+    prior_deg: float
+    neighbours_deg: float
+    score: float
+    exact: bool = True
+
+
+# ---------------------------------------------------------------------------- limbs
+def limbs(model: Model) -> list[tuple[int, int]]:
+    """(joint, end point) of every limb, parents before children (cached on the model)."""
+    cached = getattr(model, "limbs", None)
+    if cached is not None:
+        return cached
+    out = []
+    J = model.n_joints
+    for j in range(1, J):
+        kids = [int(c) for c in np.flatnonzero(model.parents == j)]
+        if len(kids) == 1:
+            out.append((j, kids[0]))
+        elif not kids:
+            sites = [p for p in range(J, model.n_points) if model.carrier[p] == j]
+            if sites:
+                far = max(sites, key=lambda p: float(np.linalg.norm(model.point_offsets[p])))
+                out.append((j, far))
+    model.limbs = out
+    return out
+
+
+def _limb_index(model: Model, limb) -> tuple[int, int]:
+    names = model.skeleton.joint_names
+    if isinstance(limb, DepthAlternative):
+        limb = limb.limb
+    if not isinstance(limb, str) or limb not in names:
+        raise HumocapError(f"limb: expected a joint name, got {limb!r}")
+    j = names.index(limb)
+    for jj, p in limbs(model):
+        if jj == j:
+            return jj, p
+    raise HumocapError(f"limb: {limb} does not move a single segment with one end "
+                       f"(limbs are {', '.join(names[a] for a, _ in limbs(model))})")
+
+
+def _subtree(model: Model, j: int) -> np.ndarray:
+    return np.flatnonzero(model.ancestor[:, j])
+
+
+def _rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation matrix taking direction a to direction b."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    s = np.linalg.norm(v)
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0, 0])
+        if np.linalg.norm(perp) < 1e-6:
+            perp = np.cross(a, [0, 1.0, 0])
+        perp /= np.linalg.norm(perp)
+        return 2 * np.outer(perp, perp) - np.eye(3)
+    k = v / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def _ray(camera, parent: np.ndarray, point: np.ndarray):
+    C = camera.position
+    d = point - C
+    sB = float(np.linalg.norm(d))
+    d = d / sB
+    sA = float(np.dot(parent - C, d))
+    return C, d, sA, sB
+
+
+def branches_of_state(model: Model, camera, st: State, b: int = 0) -> dict[int, str]:
+    """Branch (``"near"``/``"far"``) of every limb of pose ``b``."""
+    P, W, _ = model.fk(st.t[b:b + 1], st.q[b:b + 1], st.e[b:b + 1])
+    X = model.points(P, W)[0]
+    out = {}
+    for j, p in limbs(model):
+        _, _, sA, sB = _ray(camera, P[0, j], X[p])
+        out[j] = "far" if sB > sA else "near"
+    return out
+
+
+def flip_state(model: Model, camera, st: State, j: int, b: int = 0) -> tuple[State, bool]:
+    """Pose ``b`` of ``st`` with limb ``j`` on its other branch, and whether it is exact."""
+    chain = {jj: p for jj, p in limbs(model)}
+    if j not in chain:
+        raise HumocapError(f"limb: {model.skeleton.joint_names[j]} is not a limb")
+    P, W, _ = model.fk(st.t[b:b + 1], st.q[b:b + 1], st.e[b:b + 1])
+    P, W = P[0].copy(), W[0].copy()
+    X = model.points(P[None], W[None])[0]
+    exact = True
+    # the first segment: to the other intersection of its sphere with the end's ray
+    C, d, sA, sB = _ray(camera, P[j], X[chain[j]])
+    s_new = 2 * sA - sB
+    if s_new <= 1e-6:
+        raise HumocapError(f"limb: the other branch of {model.skeleton.joint_names[j]} would put "
+                           f"{model.point_names[chain[j]]} behind the camera")
+    target = C + s_new * d
+    k = j
+    old_X = X
+    while True:
+        R = _rot_between(X[chain[k]] - P[k], target - P[k])
+        sub = _subtree(model, k)
+        P[sub] = P[k] + (P[sub] - P[k]) @ R.T
+        W[sub] = R @ W[sub]
+        X = model.points(P[None], W[None])[0]
+        end = chain[k]
+        nxt = end if end < model.n_joints else None
+        if nxt is None or nxt not in chain:
+            break
+        # the next limb keeps its branch: its end back on its own ray
+        old_end = old_X[chain[nxt]]
+        Pold, _ = _old_parent(model, st, b, nxt)
+        _, d2, sA_old, sB_old = _ray(camera, Pold, old_end)
+        sign = 1.0 if sB_old > sA_old else -1.0
+        length = float(np.linalg.norm(old_end - Pold))
+        sA2 = float(np.dot(P[nxt] - C, d2))
+        perp2 = float(np.dot(P[nxt] - C, P[nxt] - C)) - sA2 * sA2
+        disc = length * length - perp2
+        if disc < 0:
+            exact = False
+            disc = 0.0
+        target = C + (sA2 + sign * np.sqrt(disc)) * d2
+        k = nxt
+    return _state_from_world(model, st, b, P, W), exact
+
+
+def _old_parent(model: Model, st: State, b: int, j: int):
+    P, W, _ = model.fk(st.t[b:b + 1], st.q[b:b + 1], st.e[b:b + 1])
+    return P[0, j], W[0, j]
+
+
+def _state_from_world(model: Model, st: State, b: int, P: np.ndarray, W: np.ndarray) -> State:
+    e = st.e[b].copy()
+    par = model.parents
+    local = np.einsum("jki,jkl->jil", W[np.maximum(par, 0)], W)        # W_parent^T W
+    q_local = quat_from_matrix(local[1:])
+    orders = model.skeleton.euler_orders
+    for j in range(1, model.n_joints):
+        start_q = _quat.from_euler(e[j], orders[j])
+        if _quat.angle(start_q, q_local[j - 1]) < 1e-12:
+            continue
+        e[j] = continuous_euler(np.stack([start_q, q_local[j - 1]]), orders[j], start=e[j])[1]
+    return State(st.t[b:b + 1].copy(), st.q[b:b + 1].copy(), e[None])
+
+
+# ---------------------------------------------------------------------------- ranking
+def _bone_dirs(model: Model, st: State, chain_joints: list[tuple[int, int]]) -> np.ndarray:
+    P, W, _ = model.fk(st.t, st.q, st.e)
+    X = model.points(P, W)
+    d = np.stack([X[:, p] - P[:, j] for j, p in chain_joints], axis=1)       # (B, k, 3)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _chain_below(model: Model, j: int) -> list[tuple[int, int]]:
+    sub = set(_subtree(model, j).tolist())
+    return [(jj, p) for jj, p in limbs(model) if jj in sub]
+
+
+def score_terms(model: Model, st: State, j: int, limits: np.ndarray, ref: State,
+                neighbour_dirs: dict[int, np.ndarray] | None, raw: State | None = None):
+    """(limit rad, prior rad, neighbours rad) of limb ``j`` for each pose of ``st`` (B,)."""
+    raw = st if raw is None else raw
+    sub = _subtree(model, j)
+    e = raw.e[:, sub]
+    over = np.maximum(e - limits[sub, :, 1], limits[sub, :, 0] - e)
+    limit = np.sum(np.maximum(over, 0.0), axis=(1, 2))
+    orders = model.skeleton.euler_orders
+    prior = np.zeros(len(st.e))
+    for k in sub:
+        qa = _quat.from_euler(st.e[:, k], orders[k])
+        qb = _quat.from_euler(np.broadcast_to(ref.e[:, k], st.e[:, k].shape), orders[k])
+        prior += _quat.angle(qa, qb)
+    nb = np.full(len(st.e), np.nan)
+    if neighbour_dirs is not None and j in neighbour_dirs:
+        chain = _chain_below(model, j)
+        d = _bone_dirs(model, st, chain)
+        ref_d = neighbour_dirs[j]
+        nb = np.mean(np.arccos(np.clip(np.sum(d * ref_d, -1), -1.0, 1.0)), axis=-1)
+    return limit, prior, nb
+
+
+def neighbour_directions(model: Model, neighbours: Sequence[Pose] | None) -> dict[int, np.ndarray] | None:
+    """Mean bone directions (k, 3) of each limb's chain over the neighbouring keys."""
+    if not neighbours:
+        return None
+    sts = [_setup.state_from_pose(model, _setup.check_pose(model, p, f"neighbours[{i}]"))
+           for i, p in enumerate(neighbours)]
+    st = State(np.concatenate([s.t for s in sts]), np.concatenate([s.q for s in sts]),
+               np.concatenate([s.e for s in sts]))
+    out = {}
+    for j, _ in limbs(model):
+        d = _bone_dirs(model, st, _chain_below(model, j)).mean(axis=0)
+        out[j] = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    return out
+
+
+def _score(cost, limit, prior, nb):
+    s = cost + KAPPA_LIMIT * limit ** 2 + KAPPA_PRIOR * prior ** 2
+    return s + np.where(np.isnan(nb), 0.0, KAPPA_NEIGHBOURS * np.nan_to_num(nb) ** 2)
+
+
+def _stack(states: list[State]) -> State:
+    return State(np.concatenate([s.t for s in states]), np.concatenate([s.q for s in states]),
+                 np.concatenate([s.e for s in states]))
+
+
+def choose_flips(model: Model, camera, pb_factory, st: State, ref: State, limits: np.ndarray,
+                 neighbour_dirs, targeted: set[int], pinned: Mapping[int, str],
+                 refit_iter: int = 15):
+    """Limb by limb, parents first, the branch with the lower score; ``pinned`` limbs keep
+    the branch given.  ``pb_factory(start_state)`` builds the refit problem.  Returns the
+    state (refitted) and the number of solver iterations spent."""
+    spent = 0
+    candidates = [(j, p) for j, p in limbs(model) if p in targeted]
+    # pinned branches first
+    br = branches_of_state(model, camera, st)
+    for j, want in pinned.items():
+        if br.get(j) is not None and br[j] != want:
+            try:
+                st, _ = flip_state(model, camera, st, j)
+            except HumocapError:
+                continue
+    if pinned:
+        pb = pb_factory(st)
+        st, _, it, _ = solve(pb, st, max_iter=refit_iter * 2)
+        spent += int(it.max())
+    depth = {j: int(model.ancestor[j].sum()) for j, _ in candidates}
+    for level in sorted(set(depth.values())):
+        js = [j for j, _ in candidates if depth[j] == level and j not in pinned]
+        if not js:
+            continue
+        flipped = []
+        for j in js:
+            try:
+                flipped.append(flip_state(model, camera, st, j)[0])
+            except HumocapError:
+                flipped.append(None)
+        ok = [k for k, f in enumerate(flipped) if f is not None]
+        if not ok:
+            continue
+        raw = _stack([flipped[k] for k in ok])
+        pb = pb_factory(raw)
+        fit, cost, it, _ = solve(pb, raw, max_iter=refit_iter)
+        spent += int(it.max())
+        pb0 = pb_factory(st)
+        cost0 = evaluate(pb0, st, jacobian=False)[0]
+        accept = []
+        for n, k in enumerate(ok):
+            j = js[k]
+            one = State(fit.t[n:n + 1], fit.q[n:n + 1], fit.e[n:n + 1])
+            rawn = State(raw.t[n:n + 1], raw.q[n:n + 1], raw.e[n:n + 1])
+            lf, pf, nf = score_terms(model, one, j, limits, ref, neighbour_dirs, raw=rawn)
+            l0, p0, n0 = score_terms(model, st, j, limits, ref, neighbour_dirs)
+            if _score(cost[n], lf, pf, nf)[0] < _score(cost0, l0, p0, n0)[0]:
+                accept.append(j)
+        if accept:
+            for j in accept:
+                try:
+                    st, _ = flip_state(model, camera, st, j)
+                except HumocapError:
+                    pass
+            pb = pb_factory(st)
+            st, _, it, _ = solve(pb, st, max_iter=refit_iter * 2)
+            spent += int(it.max())
+    return st, spent
+
+
+# ---------------------------------------------------------------------------- public API
+def branch(skeleton, camera, pose: Pose, limb: str) -> str:
+    """The branch (``"near"`` or ``"far"``) of ``limb`` in ``pose`` seen by ``camera``."""
+    model = _setup.check_skeleton(skeleton)
+    camera = _setup.check_camera(camera)
+    pose = _setup.check_pose(model, pose, "pose")
+    j, _ = _limb_index(model, limb)
+    return branches_of_state(model, camera, _setup.state_from_pose(model, pose))[j]
+
+
+def flip(pose: Pose, limb, skeleton=None, camera=None) -> Pose:
+    """``pose`` with ``limb`` on its other depth branch (see the module documentation).
+
+    ``limb`` is a joint name (then ``skeleton`` and ``camera`` are needed) or a
+    :class:`DepthAlternative` (its pose is returned).  The flip keeps the joints' and the
+    chain ends' pixels (exactly, when the limbs below can still reach their rays); the
+    Euler angles continue from the pose's, so sliders go on from it.
+    """
+    if isinstance(limb, DepthAlternative):
+        return limb.pose
+    if skeleton is None or camera is None:
+        raise HumocapError("flip: give skeleton= and camera= to flip a limb by name")
+    model = _setup.check_skeleton(skeleton)
+    camera = _setup.check_camera(camera)
+    pose = _setup.check_pose(model, pose, "pose")
+    j, _ = _limb_index(model, limb)
+    st = _setup.state_from_pose(model, pose)
+    new, _ = flip_state(model, camera, st, j)
+    return _setup.pose_from_state(model, new, root_euler_near=st.e[0, 0])
+
+
+def depth_alternatives(skeleton, camera, pose: Pose, targets, *, neighbours: Sequence[Pose] | None = None,
+                       init: Pose | None = None, weights=None, limits="anatomical", refit: bool = True,
+                       prior: float = 0.1, loss: str = "huber", loss_scale_px: float = 10.0,
+                       ) -> dict[str, list[DepthAlternative]]:
+    """Both depth branches of every limb whose end has a target, ranked per limb.
+
+    Parameters
+    ----------
+    skeleton, camera, pose, targets
+        As for :func:`~humocap.fit.fit_pose` (``pose`` is usually a fit's result).
+    neighbours : sequence of Pose, optional
+        The neighbouring keys (same skeleton and camera): the branch whose bone
+        directions are nearer theirs ranks first (the method's rule).
+    init : Pose, optional
+        The prior pose (default ``pose``).
+    refit : bool
+        Refit each flipped pose to the targets (a few solver iterations) before scoring.
+
+    Returns
+    -------
+    dict
+        limb name → its two :class:`DepthAlternative`, best first.
+    """
+    model = _setup.check_skeleton(skeleton)
+    camera = _setup.check_camera(camera)
+    pose = _setup.check_pose(model, pose, "pose")
+    tg = _setup.check_targets(model, camera, targets)
+    w = _setup.check_weights(model, tg, weights)
+    lim = _setup.check_limits(model, limits)
+    st = _setup.state_from_pose(model, pose)
+    ref = _setup.state_from_pose(model, _setup.check_pose(model, init)) if init is not None else st
+    nbd = neighbour_directions(model, neighbours)
+    br = branches_of_state(model, camera, st)
+    targeted = set(tg.idx.tolist())
+    names = model.skeleton.joint_names
+
+    def factory(start):
+        return _setup.build_problem(model, camera, tg, w, lim, ref, start, prior=prior, loss=loss,
+                                    scale_px=loss_scale_px)
+
+    out: dict[str, list[DepthAlternative]] = {}
+    for j, p in limbs(model):
+        if p not in targeted:
+            continue
+        options = [(st, st, True, True)]
+        try:
+            raw, exact = flip_state(model, camera, st, j)
+            fitted = solve(factory(raw), raw, max_iter=15)[0] if refit else raw
+            options.append((fitted, raw, False, exact))
+        except HumocapError:
+            pass
+        alts = []
+        for s_fit, s_raw, current, exact in options:
+            cost, uv, _, _ = evaluate(factory(s_fit), s_fit, jacobian=False)
+            lim_r, pri_r, nb_r = score_terms(model, s_fit, j, lim, ref, nbd, raw=s_raw)
+            res = np.linalg.norm(uv[0] - tg.uv, axis=-1)
+            b = br[j] if current else ("near" if br[j] == "far" else "far")
+            alts.append(DepthAlternative(
+                names[j], model.point_names[p], b,
+                _setup.pose_from_state(model, s_fit, root_euler_near=st.e[0, 0]), current,
+                float(np.sqrt(np.mean(res ** 2))), float(np.degrees(lim_r[0])), float(np.degrees(pri_r[0])),
+                float(np.degrees(nb_r[0])), float(_score(cost, lim_r, pri_r, nb_r)[0]), exact))
+        out[names[j]] = sorted(alts, key=lambda a: a.score)
+    return out
