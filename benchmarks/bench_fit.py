@@ -119,7 +119,7 @@ def true_flip_fit(sk, cam, targets, start, truth, lim, rounds=3):
         pose = r.pose
         for n in wrong:                         # parents first (branches are listed so)
             if humocap.fit.branch(sk, cam, pose, n) != want[n]:
-                pose = flip(pose, n, sk, cam)
+                pose = flip(pose, n, sk, cam, exact=False)
         r = fit_pose(sk, cam, targets, init=pose, limits=lim, flips="keep")
     return r
 

@@ -32,7 +32,7 @@ LOSSES = ("squared", "huber", "cauchy")
 DAMPING_FLOOR = 1e-3
 #: Largest step of one iteration: metres of root translation, radians of any angle.
 MAX_STEP_M = 0.5
-MAX_STEP_RAD = 0.5
+MAX_STEP_RAD = 0.3
 
 
 @dataclass
@@ -62,6 +62,7 @@ class State:
     t: np.ndarray              # (B, 3)
     q: np.ndarray              # (B, 4)
     e: np.ndarray              # (B, J, 3)
+    reason: str = ""           # why a flipped state is not exact (humocap.fit.depth)
 
     def take(self, mask: np.ndarray, other: "State") -> "State":
         m = mask[:, None]
@@ -138,7 +139,7 @@ def _step(H, g, mu, hold):
     return step / np.maximum(big, 1.0)[:, None]
 
 
-def solve(pb: Problem, st: State, max_iter: int = 50, tol: float = 1e-10, mu0: float = 1e-3):
+def solve(pb: Problem, st: State, max_iter: int = 50, tol: float = 1e-10, mu0: float = 1):
     """Minimise from ``st``: (state, cost (B,), iterations (B,), converged (B,))."""
     m = pb.model
     B = len(st.e)

@@ -179,6 +179,7 @@ def flip_state(model: Model, camera, st: State, j: int, b: int = 0) -> tuple[Sta
     P, W = P[0].copy(), W[0].copy()
     X = model.points(P[None], W[None])[0]
     exact = True
+    failed = ""
     # the first segment: to the other intersection of its sphere with the end's ray
     C, d, sA, sB = _ray(camera, P[j], X[chain[j]])
     s_new = 2 * sA - sB
@@ -209,10 +210,14 @@ def flip_state(model: Model, camera, st: State, j: int, b: int = 0) -> tuple[Sta
         disc = length * length - perp2
         if disc < 0:
             exact = False
+            failed = failed or (f"{model.point_names[nxt]}'s segment cannot reach the camera ray of "
+                                f"{model.point_names[chain[nxt]]}")
             disc = 0.0
         target = C + (sA2 + sign * np.sqrt(disc)) * d2
         k = nxt
-    return _state_from_world(model, st, b, P, W), exact
+    new = _state_from_world(model, st, b, P, W)
+    new.reason = failed                     # why the flip is not exact ("" when it is)
+    return new, exact
 
 
 def _old_parent(model: Model, st: State, b: int, j: int):
@@ -366,13 +371,18 @@ def branch(skeleton, camera, pose: Pose, limb: str) -> str:
     return branches_of_state(model, camera, _setup.state_from_pose(model, pose))[j]
 
 
-def flip(pose: Pose, limb, skeleton=None, camera=None) -> Pose:
+def flip(pose: Pose, limb, skeleton=None, camera=None, *, exact: bool = True) -> Pose:
     """``pose`` with ``limb`` on its other depth branch (see the module documentation).
 
     ``limb`` is a joint name (then ``skeleton`` and ``camera`` are needed) or a
     :class:`DepthAlternative` (its pose is returned).  The flip keeps the joints' and the
     chain ends' pixels (exactly, when the limbs below can still reach their rays); the
     Euler angles continue from the pose's, so sliders go on from it.
+
+    Raises :class:`HumocapError` when the other branch puts the end behind the camera,
+    and, with ``exact=True``, when a limb below can no longer reach its ray (its segment
+    is then nearly square to the ray: the two branches nearly coincide); ``exact=False``
+    puts that limb's end at the nearest point of its ray instead (then refit).
     """
     if isinstance(limb, DepthAlternative):
         return limb.pose
@@ -383,7 +393,10 @@ def flip(pose: Pose, limb, skeleton=None, camera=None) -> Pose:
     pose = _setup.check_pose(model, pose, "pose")
     j, _ = _limb_index(model, limb)
     st = _setup.state_from_pose(model, pose)
-    new, _ = flip_state(model, camera, st, j)
+    new, ok = flip_state(model, camera, st, j)
+    if exact and not ok:
+        raise HumocapError(f"limb: {limb} has no exact other branch: {new.reason} "
+                           "(use exact=False for the nearest pose)")
     return _setup.pose_from_state(model, new, root_euler_near=st.e[0, 0])
 
 

@@ -291,8 +291,11 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
                                     scale_px=scale)
 
     pb = factory(st)
-    st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
+    # a loose tolerance is an interactive update from a nearby pose: little damping at first
+    st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol, mu0=1e-3 if tol > 1e-6 else 1.0)
     n = int(it.sum())
+    st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
+    n += n_polish
     if flips == "auto" or pins:
         use = pins if flips == "keep" else pins
         if flips == "auto":
@@ -303,7 +306,25 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
         pb = factory(st)
         st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
         n += int(it.sum())
+        st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
+        n += n_polish
     return st, float(cost[0]), n, bool(conv[0])
+
+
+def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 2):
+    """Re-centre the prior on the solution and solve again: the prior then only holds what
+    the targets leave open (joints without targets, twists the image cannot see) and no
+    longer pulls weakly seen directions towards the start.  Skipped for loose tolerances
+    (a drag update)."""
+    n = 0
+    if tol > 1e-6:
+        return st, cost, n, conv
+    for _ in range(rounds):
+        pb = factory(st)
+        pb.t_ref, pb.q_ref, pb.e_ref = st.t.copy(), st.q.copy(), st.e.copy()
+        st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
+        n += int(it.sum())
+    return st, cost, n, conv
 
 
 def _check_pins(model: Model, pinned) -> dict[int, str]:
