@@ -173,7 +173,8 @@ def oracle(quick: bool, seed: int = 7):
                     if sigma == 2.0 and label == "joints+sites":
                         auto = fit_pose(sk, cam, tg, init=start, limits=lim, flips="auto", neighbours=nbrs)
                         rows.append((path.stem, sigma, label, "auto flips", *metrics(sk, auto, pts, tg, n_pts)))
-                        alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=nbrs, limits=lim)
+                        alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=nbrs, limits=lim,
+                                                  init=humocap.Pose.rest(sk))   # a neutral prior
                         want = truth_branches(sk, cam, truth, alts)
                         for limb, pair in alts.items():
                             if len(pair) < 2:

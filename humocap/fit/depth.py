@@ -69,8 +69,8 @@ class DepthAlternative:
     prior_deg : float
         Geodesic angle (degrees, summed over the limb's joints) from the prior pose.
     neighbours_deg : float
-        Mean angle (degrees) between the limb's bone directions and those of the
-        neighbouring keys (NaN without neighbours).
+        Mean angle (degrees) between the limb's bone directions (in the frame of the joint
+        above) and the neighbouring keys' mean directions (NaN without neighbours).
     score : float
         The ranking cost (lower is better; px²): the fit's cost plus the weighted squares
         of the three angles above.
@@ -241,9 +241,13 @@ def _state_from_world(model: Model, st: State, b: int, P: np.ndarray, W: np.ndar
 
 # ---------------------------------------------------------------------------- ranking
 def _bone_dirs(model: Model, st: State, chain_joints: list[tuple[int, int]]) -> np.ndarray:
+    """Unit directions (B, k, 3) of the chain's segments in their parent joint's frame
+    (so that the body turning between keys does not count, and a limb's direction does
+    not depend on the branch of the limb above it)."""
     P, W, _ = model.fk(st.t, st.q, st.e)
     X = model.points(P, W)
-    d = np.stack([X[:, p] - P[:, j] for j, p in chain_joints], axis=1)       # (B, k, 3)
+    d = np.stack([np.einsum("bji,bj->bi", W[:, model.parents[j]], X[:, p] - P[:, j])
+                  for j, p in chain_joints], axis=1)                          # (B, k, 3)
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 

@@ -242,7 +242,7 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
         st, _, it, _ = solve(pb, starts, max_iter=30, tol=1e-6)
         iterations += int(it.sum())
         pb.free = None
-        st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
+        st, cost, it, conv = solve(pb, st, max_iter=min(max_iter, 40), tol=max(tol, 1e-6))
         iterations += int(it.sum())
         order = np.argsort(cost)
         keep = order[: 2 if flips == "auto" else 1]
@@ -294,24 +294,19 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
     # a loose tolerance is an interactive update from a nearby pose: little damping at first
     st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol, mu0=1e-3 if tol > 1e-6 else 1.0)
     n = int(it.sum())
-    st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
-    n += n_polish
     if flips == "auto" or pins:
-        use = pins if flips == "keep" else pins
-        if flips == "auto":
-            st, spent = choose_flips(model, camera, factory, st, ref, lim, nbd, set(tg.idx.tolist()), use)
-        else:
-            st, spent = choose_flips(model, camera, factory, st, ref, lim, nbd, set(), use)
+        targeted = set(tg.idx.tolist()) if flips == "auto" else set()
+        st, spent = choose_flips(model, camera, factory, st, ref, lim, nbd, targeted, pins)
         n += spent
         pb = factory(st)
         st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
         n += int(it.sum())
-        st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
-        n += n_polish
+    st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
+    n += n_polish
     return st, float(cost[0]), n, bool(conv[0])
 
 
-def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 2):
+def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 1):
     """Re-centre the prior on the solution and solve again: the prior then only holds what
     the targets leave open (joints without targets, twists the image cannot see) and no
     longer pulls weakly seen directions towards the start.  Skipped for loose tolerances
@@ -322,7 +317,7 @@ def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 2):
     for _ in range(rounds):
         pb = factory(st)
         pb.t_ref, pb.q_ref, pb.e_ref = st.t.copy(), st.q.copy(), st.e.copy()
-        st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
+        st, cost, it, conv = solve(pb, st, max_iter=min(max_iter, 50), tol=tol, mu0=1e-2)
         n += int(it.sum())
     return st, cost, n, conv
 
