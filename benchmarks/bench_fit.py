@@ -60,6 +60,8 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 if not DATA.exists():
     DATA = Path("/work/shared/data")
 GAP_S = 0.6
+#: neighbour spacings for the flip ranking: 18 frames at 30 fps, and at 50 fps (the street clip)
+RANK_GAPS_S = (0.6, 0.36)
 W, H = 1920, 1080
 
 
@@ -132,6 +134,7 @@ def metrics(sk, fit, truth_pts, targets_uv, idx):
 
 
 def oracle(quick: bool, seed: int = 7):
+    warnings.simplefilter("ignore", humocap.errors.GimbalLockWarning)   # the truth's decomposition
     rng = np.random.default_rng(seed)
     rows = []            # (clip, sigma, points, kind, rms, mpjpe, pa)
     ranking = []         # (clip, correct, distinct)
@@ -173,15 +176,19 @@ def oracle(quick: bool, seed: int = 7):
                     if sigma == 2.0 and label == "joints+sites":
                         auto = fit_pose(sk, cam, tg, init=start, limits=lim, flips="auto", neighbours=nbrs)
                         rows.append((path.stem, sigma, label, "auto flips", *metrics(sk, auto, pts, tg, n_pts)))
-                        alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=nbrs, limits=lim,
-                                                  init=humocap.Pose.rest(sk))   # a neutral prior
-                        want = truth_branches(sk, cam, truth, alts)
-                        for limb, pair in alts.items():
-                            if len(pair) < 2:
-                                continue
-                            ends = [world_points(sk, a.pose)[sk.point_names.index(a.end)] for a in pair]
-                            distinct = np.linalg.norm(ends[0] - ends[1]) > 0.03
-                            ranking.append((path.stem, pair[0].branch == want[limb], distinct))
+                        for gap_s in RANK_GAPS_S:
+                            g = int(round(gap_s * motion.fps))
+                            near = [humocap.Pose.from_euler(sk, motion.root_positions[k], euler_from_quat_per_joint(
+                                motion.rotations[k], sk.euler_orders)) for k in (f - g, f + g)]
+                            alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=near, limits=lim,
+                                                      init=humocap.Pose.rest(sk))   # a neutral prior
+                            want = truth_branches(sk, cam, truth, alts)
+                            for limb, pair in alts.items():
+                                if len(pair) < 2:
+                                    continue
+                                ends = [world_points(sk, a.pose)[sk.point_names.index(a.end)] for a in pair]
+                                distinct = np.linalg.norm(ends[0] - ends[1]) > 0.03
+                                ranking.append((gap_s, pair[0].branch == want[limb], distinct))
         print(f"  {path.stem}: done", flush=True)
     return rows, ranking, widened
 
@@ -274,9 +281,9 @@ def oracle_tables(rows, ranking, widened, failed):
                 if (sigma, label, kind) not in group:
                     continue
                 m = np.median(np.array(group[(sigma, label, kind)]), axis=0)
-                ratio = m[2] / floor[2] if floor[2] > 0 else float("nan")
+                ratio = m[2] / floor[2] if floor[2] > 0.5 else float("nan")
                 out.append(f"| {sigma:g} | {label} | {kind} | {m[0]:.2f} | {m[1]:.1f} | {m[2]:.1f} | {floor[0]:.2f} | "
-                           f"{floor[1]:.1f} | {floor[2]:.1f} | {ratio:.2f} |")
+                           f"{floor[1]:.1f} | {floor[2]:.1f} | {'–' if np.isnan(ratio) else f'{ratio:.2f}'} |")
                 if sigma == 0 and kind == "true flips" and m[1] >= 1.0:
                     failed.append(f"σ=0 true flips ({label}): MPJPE {m[1]:.2f} mm ≥ 1 mm")
                 if sigma == 2 and kind == "true flips":
@@ -297,13 +304,16 @@ def oracle_tables(rows, ranking, widened, failed):
             vals.append(f"{np.median(v):.1f}" if v else "–")
         out.append(f"- {clip}: {' / '.join(vals)}")
     out.append("")
-    distinct = [c for _, c, d in ranking if d]
-    share = np.mean(distinct) * 100 if distinct else float("nan")
-    out.append(f"**Flip ranking** with neighbouring keys (±{GAP_S} s): true branch first on {share:.1f} % of "
-               f"{len(distinct)} limbs whose branches differ by > 30 mm ({np.mean([c for _, c, _ in ranking]) * 100:.1f} % "
-               f"of all {len(ranking)}); target ≥ 95 %.")
-    if not distinct or share < 95:
-        failed.append(f"flip ranking {share:.1f} % < 95 %")
+    for gap_s in RANK_GAPS_S:
+        rk = [(c, d) for g, c, d in ranking if g == gap_s]
+        distinct = [c for c, d in rk if d]
+        share = np.mean(distinct) * 100 if distinct else float("nan")
+        out.append(f"**Flip ranking** with neighbouring keys ±{gap_s} s: true branch first on {share:.1f} % of "
+                   f"{len(distinct)} limbs whose branches differ by > 30 mm ({np.mean([c for c, _ in rk]) * 100:.1f} % "
+                   f"of all {len(rk)}); target ≥ 95 %.")
+        out.append("")
+        if not distinct or share < 95:
+            failed.append(f"flip ranking (±{gap_s} s) {share:.1f} % < 95 %")
     return out
 
 

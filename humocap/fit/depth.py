@@ -34,7 +34,7 @@ from ._model import Model
 from . import _setup
 
 __all__ = ["DepthAlternative", "limbs", "branch", "flip", "depth_alternatives",
-           "flip_state", "branches_of_state", "choose_flips", "score_terms",
+           "flip_state", "branches_of_state", "choose_flips", "chains", "score_terms",
            "KAPPA_LIMIT", "KAPPA_PRIOR", "KAPPA_NEIGHBOURS"]
 
 #: Ranking weights (px² per rad²) of a raw flip's limit violation, its distance to the
@@ -304,64 +304,82 @@ def _stack(states: list[State]) -> State:
                  np.concatenate([s.e for s in states]))
 
 
+def chains(model: Model) -> list[list[int]]:
+    """Limbs grouped into chains (hip → knee → ankle, shoulder → elbow → wrist, ...)."""
+    ends = dict(limbs(model))
+    out: list[list[int]] = []
+    for j, _ in limbs(model):
+        for c in out:
+            if ends[c[-1]] == j:
+                c.append(j)
+                break
+        else:
+            out.append([j])
+    return out
+
+
 def choose_flips(model: Model, camera, pb_factory, st: State, ref: State, limits: np.ndarray,
                  neighbour_dirs, targeted: set[int], pinned: Mapping[int, str],
                  refit_iter: int = 15):
-    """Limb by limb, parents first, the branch with the lower score; ``pinned`` limbs keep
-    the branch given.  ``pb_factory(start_state)`` builds the refit problem.  Returns the
-    state (refitted) and the number of solver iterations spent."""
+    """Per chain of limbs, the combination of branches with the lowest score; ``pinned``
+    limbs keep the branch given.  Every combination of every chain (up to 2³ - 1 per
+    chain) is flipped, refitted (a batch of the solver) and scored; the best of each
+    chain are applied together and refitted.  ``pb_factory(start_state)`` builds the
+    refit problem.  Returns the state and the number of solver iterations spent."""
+    import itertools
+
     spent = 0
-    candidates = [(j, p) for j, p in limbs(model) if p in targeted]
-    # pinned branches first
     br = branches_of_state(model, camera, st)
-    for j, want in pinned.items():
+    for j, want in pinned.items():                 # pinned branches first
         if br.get(j) is not None and br[j] != want:
+            st, _ = flip_state(model, camera, st, j)
+    if pinned:
+        st, _, it, _ = solve(pb_factory(st), st, max_iter=refit_iter * 2)
+        spent += int(it.max())
+    ends = dict(limbs(model))
+    cands, owner = [], []                          # candidate states, (chain, flipped limbs)
+    groups = []
+    for chain in chains(model):
+        free = [j for j in chain if ends[j] in targeted and j not in pinned]
+        if not free:
+            continue
+        groups.append((chain, free))
+        for k in range(1, len(free) + 1):
+            for combo in itertools.combinations(free, k):
+                s_ = st
+                try:
+                    for j in combo:                # parents first
+                        s_, _ = flip_state(model, camera, s_, j)
+                except HumocapError:
+                    continue
+                cands.append(s_)
+                owner.append((len(groups) - 1, combo))
+    if not cands:
+        return st, spent
+    raw = _stack(cands)
+    fit, cost, it, _ = solve(pb_factory(raw), raw, max_iter=refit_iter)
+    spent += int(it.max())
+    cost0 = evaluate(pb_factory(st), st, jacobian=False)[0]
+    best: dict[int, tuple[float, tuple]] = {}
+    for g, (chain, _) in enumerate(groups):
+        lf, pf, nf = score_terms(model, st, chain[0], limits, ref, neighbour_dirs)
+        best[g] = (float(_score(cost0, lf, pf, nf)[0]), ())
+    for n, (g, combo) in enumerate(owner):
+        one = State(fit.t[n:n + 1], fit.q[n:n + 1], fit.e[n:n + 1])
+        rawn = State(raw.t[n:n + 1], raw.q[n:n + 1], raw.e[n:n + 1])
+        lf, pf, nf = score_terms(model, one, groups[g][0][0], limits, ref, neighbour_dirs, raw=rawn)
+        sc = float(_score(cost[n], lf, pf, nf)[0])
+        if sc < best[g][0]:
+            best[g] = (sc, combo)
+    chosen = [j for g in best for j in best[g][1]]
+    if chosen:
+        for j in sorted(chosen, key=lambda j: int(model.ancestor[j].sum())):
             try:
                 st, _ = flip_state(model, camera, st, j)
             except HumocapError:
-                continue
-    if pinned:
-        pb = pb_factory(st)
-        st, _, it, _ = solve(pb, st, max_iter=refit_iter * 2)
+                pass
+        st, _, it, _ = solve(pb_factory(st), st, max_iter=refit_iter * 2)
         spent += int(it.max())
-    depth = {j: int(model.ancestor[j].sum()) for j, _ in candidates}
-    for level in sorted(set(depth.values())):
-        js = [j for j, _ in candidates if depth[j] == level and j not in pinned]
-        if not js:
-            continue
-        flipped = []
-        for j in js:
-            try:
-                flipped.append(flip_state(model, camera, st, j)[0])
-            except HumocapError:
-                flipped.append(None)
-        ok = [k for k, f in enumerate(flipped) if f is not None]
-        if not ok:
-            continue
-        raw = _stack([flipped[k] for k in ok])
-        pb = pb_factory(raw)
-        fit, cost, it, _ = solve(pb, raw, max_iter=refit_iter)
-        spent += int(it.max())
-        pb0 = pb_factory(st)
-        cost0 = evaluate(pb0, st, jacobian=False)[0]
-        accept = []
-        for n, k in enumerate(ok):
-            j = js[k]
-            one = State(fit.t[n:n + 1], fit.q[n:n + 1], fit.e[n:n + 1])
-            rawn = State(raw.t[n:n + 1], raw.q[n:n + 1], raw.e[n:n + 1])
-            lf, pf, nf = score_terms(model, one, j, limits, ref, neighbour_dirs, raw=rawn)
-            l0, p0, n0 = score_terms(model, st, j, limits, ref, neighbour_dirs)
-            if _score(cost[n], lf, pf, nf)[0] < _score(cost0, l0, p0, n0)[0]:
-                accept.append(j)
-        if accept:
-            for j in accept:
-                try:
-                    st, _ = flip_state(model, camera, st, j)
-                except HumocapError:
-                    pass
-            pb = pb_factory(st)
-            st, _, it, _ = solve(pb, st, max_iter=refit_iter * 2)
-            spent += int(it.max())
     return st, spent
 
 
@@ -406,7 +424,7 @@ def flip(pose: Pose, limb, skeleton=None, camera=None, *, exact: bool = True) ->
 
 def depth_alternatives(skeleton, camera, pose: Pose, targets, *, neighbours: Sequence[Pose] | None = None,
                        init: Pose | None = None, weights=None, limits="anatomical", refit: bool = True,
-                       prior: float = 0.1, loss: str = "huber", loss_scale_px: float = 10.0,
+                       prior: float = 0.03, loss: str = "huber", loss_scale_px: float = 10.0,
                        ) -> dict[str, list[DepthAlternative]]:
     """Both depth branches of every limb whose end has a target, ranked per limb.
 

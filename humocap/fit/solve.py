@@ -53,6 +53,9 @@ START_HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
 RELAXED_START_DEG = {"l_elbow": (-20, 0, 0), "r_elbow": (-20, 0, 0), "l_knee": (20, 0, 0),
                      "r_knee": (20, 0, 0), "l_hip": (-10, 0, 0), "r_hip": (-10, 0, 0)}
 
+#: RMS (px) below which the targets count as met and the prior is re-centred (see _polish).
+POLISH_BELOW_PX = 0.5
+
 #: Fewest targets a fit from the rest pose needs.
 MIN_TARGETS_FROM_REST = 4
 
@@ -162,7 +165,7 @@ def _rest_starts(model: Model, camera: Camera, tg: _setup.Targets, headings_deg)
 
 
 def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None = None, weights=None,
-             limits="anatomical", prior: float = 0.1, loss: str = "huber", loss_scale_px: float = 10.0,
+             limits="anatomical", prior: float = 0.03, loss: str = "huber", loss_scale_px: float = 10.0,
              flips: str = "auto", pinned: Mapping[str, str] | None = None,
              neighbours: Sequence[Pose] | None = None, alternatives: bool = False,
              max_iter: int = 100, tol: float = 1e-10) -> PoseFit:
@@ -307,13 +310,18 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
 
 
 def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 1):
-    """Re-centre the prior on the solution and solve again: the prior then only holds what
-    the targets leave open (joints without targets, twists the image cannot see) and no
-    longer pulls weakly seen directions towards the start.  Skipped for loose tolerances
-    (a drag update)."""
+    """When the targets are met (RMS below :data:`POLISH_BELOW_PX`), re-centre the prior on
+    the solution and solve again: the prior then only holds what the targets leave open
+    (joints without targets, twists the image cannot see) and no longer pulls weakly seen
+    directions towards the start.  With noisy targets the prior keeps them near the user's
+    pose.  Skipped for loose tolerances (a drag update)."""
     n = 0
     if tol > 1e-6:
         return st, cost, n, conv
+    pb = factory(st)
+    _, uv, _, _ = evaluate(pb, st, jacobian=False)
+    if np.sqrt(np.mean(np.sum((uv[0] - pb.targets) ** 2, -1))) > POLISH_BELOW_PX:
+        return st, cost, n, conv          # targets not met: the prior keeps its say
     for _ in range(rounds):
         pb = factory(st)
         pb.t_ref, pb.q_ref, pb.e_ref = st.t.copy(), st.q.copy(), st.e.copy()
