@@ -8,8 +8,8 @@ retargeted truth there, as if the user had posed them).  Per frame a random came
 1920×1080, f uniform in 1000–1500 px, 2.5–6 m from the root, yaw uniform, height
 0.3–2.2 m, looking at the root (redrawn until every joint and site is inside the
 image).  The truth's joints (16) or joints and sites (28) are projected, Gaussian noise
-σ ∈ {0, 2, 5} px added.  Starts: the truth with every Euler angle moved 20° (random sign),
-the root turned 20° about a random axis and moved 0.1 m.
+σ ∈ {0, 2, 5} px added.  Starts: the truth with every Euler angle moved 20° (random sign;
+kept inside the limits), the root turned 20° about a random axis and moved 0.1 m.
 
 * **true flips**: fit with ``flips="keep"``; limbs whose depth branch differs from the
   truth's are flipped (``humocap.fit.flip``) and the pose refitted.
@@ -29,7 +29,7 @@ one target (``l_wrist``) moved 15 px; median over rounds, against
 ``scipy.optimize.least_squares`` (trf, numerical Jacobian) on the same cost (squared
 pixels plus the same prior, same parametrisation), interleaved.
 
-Run:  PYTHONPATH=. python benchmarks/bench_fit.py [--quick] [--write]
+Run:  PYTHONPATH=. python benchmarks/bench_fit.py [--quick] [--frames N] [--write]
 """
 
 from __future__ import annotations
@@ -96,9 +96,13 @@ def random_camera(rng, root, points):
     raise RuntimeError("no camera sees the whole body")
 
 
-def perturbed(sk, pose, rng, deg=20.0):
+def perturbed(sk, pose, rng, deg=20.0, limits=None):
+    """The pose with every joint angle moved ``deg`` (random sign), kept inside ``limits``
+    (a start a user could pose), the root turned ``deg`` and moved 0.1 m."""
     e = pose.euler_angles(sk).copy()
     e[1:] += np.radians(deg) * rng.choice([-1.0, 1.0], size=e[1:].shape)
+    if limits is not None:
+        e[1:] = np.clip(e[1:], limits[1:, :, 0], limits[1:, :, 1])
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     q0 = _quat.multiply(_quat.from_rotvec(np.radians(deg) * axis), pose.rotations[0])
@@ -133,14 +137,13 @@ def metrics(sk, fit, truth_pts, targets_uv, idx):
     return fit.rms_px, mpjpe, pa_mpjpe(x, y) * 1000
 
 
-def oracle(quick: bool, seed: int = 7):
+def oracle(n_frames: int, seed: int = 7):
     warnings.simplefilter("ignore", humocap.errors.GimbalLockWarning)   # the truth's decomposition
     rng = np.random.default_rng(seed)
     rows = []            # (clip, sigma, points, kind, rms, mpjpe, pa)
     ranking = []         # (clip, correct, distinct)
     widened = []
     clips = sorted((DATA / "bvh").glob("*.bvh"))
-    n_frames = 3 if quick else 20
     for path in clips:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -161,7 +164,7 @@ def oracle(quick: bool, seed: int = 7):
             lim[..., 0] = np.minimum(lim[..., 0], e - 1e-9)
             lim[..., 1] = np.maximum(lim[..., 1], e + 1e-9)
             widened.append(bool(np.any(lim != base)))
-            start = perturbed(sk, truth, rng)
+            start = perturbed(sk, truth, rng, limits=lim)
             uv_true = cam.project(pts)
             for sigma in (0.0, 2.0, 5.0):
                 noisy = uv_true + rng.normal(0, sigma, uv_true.shape)
@@ -237,11 +240,60 @@ def drag_speed(rounds: int):
     return np.array(ours), np.array(theirs), r_ours, rms_theirs, r_theirs.nfev
 
 
+def real_frames(quick: bool):
+    """MediaPipe landmarks of the street clip (20 frames) and COCO ground truth, from the rest pose."""
+    import json
+    from humocap.fit.landmarks import targets_from_coco, targets_from_mediapipe
+    sk = humocap.Skeleton.humanoid()
+    data = json.loads((DATA / "video" / "openpose_examples_media_video_mediapipe.json").read_text())
+    cam = Camera.default(1280, 720)
+    frames = np.linspace(0, len(data["frames"]) - 1, 5 if quick else 20).astype(int)
+    mp = []
+    for f in frames:
+        tg = targets_from_mediapipe(data["landmark_names"], data["frames"][f], camera=cam)
+        t = time.perf_counter()
+        r = fit_pose(sk, cam, tg)
+        mp.append((int(f), len(tg), r.rms_px, time.perf_counter() - t))
+    coco = json.loads((DATA / "images" / "coco_gt" / "test_coco.json").read_text())
+    names = coco["categories"][0]["keypoints"]
+    images = {im["id"]: im for im in coco["images"]}
+    cc = []
+    for ann in coco["annotations"]:
+        im = images[ann["image_id"]]
+        c = Camera.default(im["width"], im["height"])
+        tg = targets_from_coco(names, ann["keypoints"], camera=c)
+        if len(tg) < 10:
+            continue
+        r = fit_pose(sk, c, tg)
+        cc.append((im["file_name"], len(tg), r.rms_px))
+    return mp, cc
+
+
+def real_tables(mp, cc, failed):
+    rms = np.array([m[2] for m in mp])
+    out = [f"**Real frames**, from the rest pose (`init=None`, four headings, automatic flips), "
+           f"`Camera.default` (60° lens) for the image size:", "",
+           f"- street clip, MediaPipe Pose landmarks mapped to joints and sites "
+           f"(`humocap.fit.landmarks`), {len(mp)} frames, {int(np.median([m[1] for m in mp]))} targets (median): "
+           f"RMS median {np.median(rms):.2f} px, max {rms.max():.2f} px, "
+           f"{np.sum(rms <= 6)}/{len(rms)} frames ≤ 6 px; fit time median {np.median([m[3] for m in mp]):.2f} s",
+           f"  (per frame: {', '.join(f'{m[0]}: {m[2]:.1f}' for m in mp)})"]
+    crms = np.array([c[2] for c in cc])
+    out += [f"- COCO ground truth (mmpose test images), {len(cc)} people with ≥ 10 labelled keypoints: "
+            f"RMS median {np.median(crms):.2f} px, max {crms.max():.2f} px", ""]
+    if rms.max() > 6:
+        failed.append(f"street clip: {np.sum(rms > 6)} frames above 6 px RMS (max {rms.max():.2f})")
+    if crms.max() > 6:
+        failed.append(f"COCO: max RMS {crms.max():.2f} px > 6")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--skip-oracle", action="store_true")
+    ap.add_argument("--frames", type=int, default=20, help="oracle frames per clip (--quick: 3)")
     args = ap.parse_args()
     failed: list[str] = []
     body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}",
@@ -257,8 +309,10 @@ def main() -> None:
              f"{'PASS' if med <= 20 else 'FAIL'}", ""]
     if med > 20:
         failed.append(f"drag update median {med:.1f} ms > 20 ms")
+    mp, cc = real_frames(args.quick)
+    body += real_tables(mp, cc, failed)
     if not args.skip_oracle:
-        rows, ranking, widened = oracle(args.quick)
+        rows, ranking, widened = oracle(3 if args.quick else args.frames)
         body += oracle_tables(rows, ranking, widened, failed)
     publish("## Assisted posing: 2D-target fit (bench_fit.py)", body, failed, args.write)
 

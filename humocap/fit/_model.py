@@ -33,6 +33,7 @@ __all__ = ["Model", "model_for", "N_ROOT", "project", "projection_jacobian", "ro
 N_ROOT = 6
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
+_EYE = np.eye(3)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -92,45 +93,34 @@ class Model:
         self.slot_skew = _skew(axes)                         # (J, 3, 3, 3)
         self.slot_outer = axes[..., :, None] * axes[..., None, :]
         self.root_order = skeleton.euler_orders[0]
-        # levels whose joints share one Euler order: the slot axes are columns of the
-        # partial products (no matrix-vector products)
-        self.level_cols = {}
-        for js in self.levels:
-            orders = {skeleton.euler_orders[j] for j in js}
-            if len(orders) == 1:
-                self.level_cols[id(js)] = tuple(_AXES[a] for a in orders.pop())
         self._pairs: dict[bytes, tuple] = {}
+        self.level_parents = [(js, self.parents[js]) for js in self.levels]
+        self.parent0 = np.maximum(self.parents, 0)
 
     # ------------------------------------------------------------------ kinematics
     def fk(self, t: np.ndarray, q: np.ndarray, e: np.ndarray):
         """World joint centres P (B, J, 3), rotations W (B, J, 3, 3), slot axes A (B, J, 3, 3)."""
         B, J = e.shape[0], self.n_joints
         c, s = np.cos(e), np.sin(e)                          # (B, J, 3)
-        eye = np.eye(3)
-        R = (c[..., None, None] * eye + s[..., None, None] * self.slot_skew
+        R = (c[..., None, None] * _EYE + s[..., None, None] * self.slot_skew
              + (1.0 - c)[..., None, None] * self.slot_outer)  # (B, J, 3 slots, 3, 3)
+        M1 = R[:, :, 0]
+        M2 = M1 @ R[:, :, 1]
+        local = M2 @ R[:, :, 2]                              # (B, J, 3, 3)
+        # the slot axes in the parent's frame: e_1, R1 e_2, R1 R2 e_3
+        V = np.stack([np.broadcast_to(self.slot_axes[:, 0], (B, J, 3)),
+                      (M1 @ self.slot_axes[:, 1, :, None])[..., 0],
+                      (M2 @ self.slot_axes[:, 2, :, None])[..., 0]], axis=-1)   # (B, J, 3, 3 slots)
         W = np.empty((B, J, 3, 3))
         P = np.empty((B, J, 3))
-        A = np.zeros((B, J, 3, 3))
         W[:, 0] = _quat.matrix(q)
         P[:, 0] = t
-        for js in self.levels:
-            ps = self.parents[js]
+        for js, ps in self.level_parents:
             Wp = W[:, ps]
-            M1 = Wp @ R[:, js, 0]
-            M2 = M1 @ R[:, js, 1]
-            W[:, js] = M2 @ R[:, js, 2]
-            cols = self.level_cols.get(id(js))
-            if cols is not None:                              # one order on the level: columns
-                A[:, js, 0] = Wp[..., cols[0]]
-                A[:, js, 1] = M1[..., cols[1]]
-                A[:, js, 2] = M2[..., cols[2]]
-            else:
-                ax = self.slot_axes[js]
-                A[:, js, 0] = (Wp @ ax[:, 0, :, None])[..., 0]
-                A[:, js, 1] = (M1 @ ax[:, 1, :, None])[..., 0]
-                A[:, js, 2] = (M2 @ ax[:, 2, :, None])[..., 0]
+            W[:, js] = Wp @ local[:, js]
             P[:, js] = P[:, ps] + (Wp @ self.offsets[js, :, None])[..., 0]
+        A = (W[:, self.parent0] @ V).swapaxes(-1, -2)        # (B, J, 3 slots, 3)
+        A[:, 0] = 0.0
         return P, W, A
 
     def points(self, P: np.ndarray, W: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
