@@ -271,8 +271,8 @@ def real_frames(quick: bool):
 
 def real_tables(mp, cc, failed):
     rms = np.array([m[2] for m in mp])
-    out = [f"**Real frames**, from the rest pose (`init=None`, four headings, automatic flips), "
-           f"`Camera.default` (60° lens) for the image size:", "",
+    out = ["**Real frames**, from the rest pose (`init=None`, four headings, automatic flips), "
+           "`Camera.default` (60° lens) for the image size:", "",
            f"- street clip, MediaPipe Pose landmarks mapped to joints and sites "
            f"(`humocap.fit.landmarks`), {len(mp)} frames, {int(np.median([m[1] for m in mp]))} targets (median): "
            f"RMS median {np.median(rms):.2f} px, max {rms.max():.2f} px, "

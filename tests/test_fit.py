@@ -219,12 +219,12 @@ def test_pinned_branches_are_kept():
 # ---------------------------------------------------------------------------- limits table
 def test_the_limits_table_mirrors_the_right_side_and_adds_the_margin():
     lim = np.degrees(anatomical_limits(SK, margin_deg=0))
-    l, r = SK.index("l_shoulder"), SK.index("r_shoulder")
-    np.testing.assert_allclose(lim[l], ANATOMICAL_LIMITS_DEG["l_shoulder"])
-    np.testing.assert_allclose(lim[r, 0], lim[l, 0])
-    np.testing.assert_allclose(lim[r, 1:], -lim[l, 1:, ::-1])
+    left, right = SK.index("l_shoulder"), SK.index("r_shoulder")
+    np.testing.assert_allclose(lim[left], ANATOMICAL_LIMITS_DEG["l_shoulder"])
+    np.testing.assert_allclose(lim[right, 0], lim[left, 0])
+    np.testing.assert_allclose(lim[right, 1:], -lim[left, 1:, ::-1])
     wide = np.degrees(anatomical_limits(SK))
-    np.testing.assert_allclose(wide[l, :, 0], lim[l, :, 0] - 10)
+    np.testing.assert_allclose(wide[left, :, 0], lim[left, :, 0] - 10)
     assert np.all(np.isinf(wide[0]))
     # AAOS figures (Norkin & White, Appendix A): hip flexion 120, knee flexion 135, elbow 150
     assert lim[SK.index("l_hip"), 0, 0] == pytest.approx(-120)

@@ -132,7 +132,6 @@ class Model:
     def point_jacobian(self, t, P, A, X, idx):
         """dX/dparams, shape (B, n, 3, N), for the points ``idx`` at positions X (B, n, 3)."""
         B, n = X.shape[:2]
-        J = self.n_joints
         out = np.zeros((B, n, 3, self.n_params))
         out[:, :, :, 0:3] = np.eye(3)
         out[:, :, :, 3:6] = -_skew(X - t[:, None, :])

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _quat
 from ..camera import Camera
 from ..errors import HumocapError
 from ..motion import Pose
@@ -36,7 +35,7 @@ from ..skeleton import Skeleton
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model
 from . import _setup
-from .depth import DepthAlternative, branches_of_state, choose_flips, depth_alternatives, limbs, \
+from .depth import branches_of_state, choose_flips, depth_alternatives, limbs, \
     neighbour_directions
 
 __all__ = ["PoseFit", "fit_pose", "TORSO", "START_HEADINGS_DEG"]
