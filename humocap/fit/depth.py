@@ -69,8 +69,9 @@ class DepthAlternative:
     prior_deg : float
         Geodesic angle (degrees, summed over the limb's joints) from the prior pose.
     neighbours_deg : float
-        Mean angle (degrees) between the limb's bone directions (in the frame of the joint
-        above) and the neighbouring keys' mean directions (NaN without neighbours).
+        Mean angle (degrees) between the limb's bone directions and the neighbouring keys'
+        mean directions, in the frame of the joint above (for hips and shoulders: a frame
+        from the hip or shoulder line and the vertical); NaN without neighbours.
     score : float
         The ranking cost (lower is better; px²): the fit's cost plus the weighted squares
         of the three angles above.
@@ -240,13 +241,41 @@ def _state_from_world(model: Model, st: State, b: int, P: np.ndarray, W: np.ndar
 
 
 # ---------------------------------------------------------------------------- ranking
+def _body_pair(model: Model, parent: int) -> tuple[int, int] | None:
+    """A left/right pair of the parent's children (l_hip, r_hip under the pelvis), or None."""
+    names = model.skeleton.joint_names
+    kids = [int(c) for c in np.flatnonzero(model.parents == parent)]
+    for c in kids:
+        if names[c].startswith("l_") and "r_" + names[c][2:] in names:
+            return c, names.index("r_" + names[c][2:])
+    return None
+
+
+def _frames(model: Model, P: np.ndarray, W: np.ndarray, j: int) -> np.ndarray:
+    """The frame (B, 3, 3) a limb's direction is compared in: its parent joint's, or, when
+    the parent carries a left/right pair (the pelvis the hips, the trunk the shoulders), a
+    frame built from that pair and the vertical, since the parent's own rotation about
+    that line is not seen in the image."""
+    par = int(model.parents[j])
+    pair = None if par in dict(limbs(model)) else _body_pair(model, par)
+    if pair is None:
+        return W[:, par]
+    x = P[:, pair[0]] - P[:, pair[1]]
+    x = x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+    up = np.broadcast_to([0.0, 1.0, 0.0], x.shape)
+    z = np.cross(x, up)
+    z = z / np.maximum(np.linalg.norm(z, axis=-1, keepdims=True), 1e-12)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1)                                      # columns
+
+
 def _bone_dirs(model: Model, st: State, chain_joints: list[tuple[int, int]]) -> np.ndarray:
-    """Unit directions (B, k, 3) of the chain's segments in their parent joint's frame
-    (so that the body turning between keys does not count, and a limb's direction does
-    not depend on the branch of the limb above it)."""
+    """Unit directions (B, k, 3) of the chain's segments in the frame of the joint above
+    (see :func:`_frames`): the body turning between keys does not count, and a limb's
+    direction does not depend on the branch of the limb above it."""
     P, W, _ = model.fk(st.t, st.q, st.e)
     X = model.points(P, W)
-    d = np.stack([np.einsum("bji,bj->bi", W[:, model.parents[j]], X[:, p] - P[:, j])
+    d = np.stack([np.einsum("bji,bj->bi", _frames(model, P, W, j), X[:, p] - P[:, j])
                   for j, p in chain_joints], axis=1)                          # (B, k, 3)
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
