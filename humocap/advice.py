@@ -27,7 +27,7 @@ from .interpolation import Method, check_method, interpolate_rotations
 from .motion import Motion, interpolate_positions
 from .rotations import euler_from_quat_per_joint, make_continuous
 
-__all__ = ["rebuild", "rotation_errors", "suggest_keys", "uniform_keys"]
+__all__ = ["rebuild", "rebuild_rotations", "rotation_errors", "suggest_keys", "uniform_keys"]
 
 #: Elements (segments x interior frames x joints) evaluated per vectorised block.
 _BLOCK = 1_000_000
@@ -64,9 +64,13 @@ def rebuild(motion: Motion, keys: Sequence[int], method: Method = "slerp") -> Mo
     return Motion(root, rot, motion.fps, motion.skeleton, motion.offsets)
 
 
-def _rebuild_rotations(motion: Motion, keys, method: str, joints: np.ndarray) -> np.ndarray:
-    """Rotations (F, len(joints), 4) of :func:`rebuild` for some joints only."""
-    keys = np.asarray(keys)
+def rebuild_rotations(motion: Motion, keys: Sequence[int], method: Method,
+                      joints: Sequence[int | str]) -> np.ndarray:
+    """Rotations (F, len(joints), 4) of :func:`rebuild` for some joints only (the cheap way
+    to measure a few joints of a long clip)."""
+    keys = _check_keys(keys, len(motion))
+    method = check_method(method)
+    joints = np.array([motion.skeleton.joint_index(j) for j in joints], dtype=np.intp)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", GimbalLockWarning)
         return interpolate_rotations(keys.astype(float), motion.rotations[keys][:, joints],
@@ -236,13 +240,13 @@ def _euler_dot(axes, cs, qt) -> np.ndarray:
     zero = np.zeros_like(c0)
     w, v = c0, [zero, zero, zero]
     v[axes[0]] = s0
-    for (c, s), l in zip(cs[1:], axes[1:]):
-        y, z = (l + 1) % 3, (l + 2) % 3              # v x e_l = v_z e_y - v_y e_z (cyclic y, z)
+    for (c, s), axis in zip(cs[1:], axes[1:]):
+        y, z = (axis + 1) % 3, (axis + 2) % 3              # v x e_a = v_z e_y - v_y e_z (cyclic y, z)
         nv = [vi * c for vi in v]
-        nv[l] = nv[l] + s * w
+        nv[axis] = nv[axis] + s * w
         nv[y] = nv[y] + s * v[z]
         nv[z] = nv[z] - s * v[y]
-        w, v = w * c - s * v[l], nv
+        w, v = w * c - s * v[axis], nv
     return w * qt[0] + v[0] * qt[1] + v[1] * qt[2] + v[2] * qt[3]
 
 
@@ -296,7 +300,7 @@ def _fewest(reach: np.ndarray) -> list[int]:
 def _violations(motion: Motion, keys: list[int], method: str, joints: np.ndarray, eps: float,
                 max_position: float | None) -> np.ndarray:
     """Per frame, the error as a fraction of the bound (rotation or position, the worse)."""
-    rot = _rebuild_rotations(motion, keys, method, joints)
+    rot = rebuild_rotations(motion, keys, method, joints)
     ratio = _quat.angle(rot, motion.rotations[:, joints]).max(axis=1) / eps
     if max_position is not None:
         kt = np.asarray(keys, dtype=float)

@@ -8,26 +8,49 @@ angles in radians in the API, in the joint's own order (``Skeleton.euler_orders`
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
+from . import _quat
 from ._validation import check_array, check_quat, check_times
 from .errors import HumocapError
-from . import _quat
 from .interpolation import Method, check_method, interpolate_rotations
 from .rotations import euler_from_quat_per_joint, quat_from_euler_per_joint
 from .skeleton import Skeleton, forward_kinematics
 
-__all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES"]
+__all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES", "MAX_MOTION_BYTES",
+           "MAX_VALUE", "frame_limit"]
 
-#: The most frames a key-frame set (and so an interpolated motion) may have: 1,000,000
-#: frames is 11 hours at 25 fps, and its interpolated rotations for the 16-joint humanoid
-#: take 0.5 GB (F × J × 4 float64), its forward kinematics 2 GB.  A file asking for more
-#: is refused before anything is allocated.
-MAX_FRAMES = 1_000_000
+#: Memory budget of a motion (read from a file, or a key-frame set's frame count): frames × joints ×
+#: 32 bytes (one float64 quaternion per joint and frame, the size of ``Motion.rotations``;
+#: interpolation and forward kinematics take a few times that) may not exceed it.  A file
+#: that asks for more is refused before anything that size is allocated: 512 MiB is
+#: 16,777,216 joint-frames, e.g. 524,288 frames (2.4 h at 60 fps) of a 32-joint skeleton.
+MAX_MOTION_BYTES = 512 * 2**20
+
+#: Largest magnitude of a number read from a motion file (metres, degrees, radians,
+#: quaternion components, seconds; 1e9 m is 25 times round the Earth): a larger value is a
+#: corrupt cell, and would overflow when squared or summed.
+MAX_VALUE = 1e9
+
+
+
+
+def frame_limit(n_joints: int) -> int:
+    """The most frames a motion of ``n_joints`` joints may have: frames × joints × 32 bytes
+    ≤ :data:`MAX_MOTION_BYTES` (files asking for more are refused before allocating).
+
+    >>> frame_limit(16)
+    1048576
+    """
+    return MAX_MOTION_BYTES // (32 * max(int(n_joints), 1))
+
+
+#: The most frames of the 16-joint humanoid (:func:`frame_limit`): 11.6 hours at 25 fps.
+MAX_FRAMES = frame_limit(16)
 
 # Two keys whose rotation differs by more than this (and at most 180°) are "near 180°":
 # a small change of either flips which way slerp turns.
@@ -101,7 +124,7 @@ class Pose:
         return pose
 
     @classmethod
-    def rest(cls, skeleton: Skeleton) -> "Pose":
+    def rest(cls, skeleton: Skeleton) -> Pose:
         """The rest pose: root at its rest position, every rotation the identity."""
         n = len(skeleton)
         return cls._checked(_frozen(skeleton.offsets[0]), _frozen(np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))),
@@ -109,7 +132,7 @@ class Pose:
 
     @classmethod
     def from_euler(cls, skeleton: Skeleton, root_position: npt.ArrayLike, euler: npt.ArrayLike,
-                   degrees: bool = False) -> "Pose":
+                   degrees: bool = False) -> Pose:
         """A pose from per-joint Euler angles (J, 3) in each joint's order; keeps the angles."""
         e = check_array(euler, "euler", 3)
         if e.shape != (len(skeleton), 3):
@@ -151,7 +174,7 @@ class Pose:
                              None if e is None else orders) for k in range(len(roots))]
 
     def with_joint(self, skeleton: Skeleton, joint: int | str, euler: npt.ArrayLike,
-                   degrees: bool = False) -> "Pose":
+                   degrees: bool = False) -> Pose:
         """A copy with one joint set from Euler angles (3,) in that joint's order."""
         j = skeleton.joint_index(joint)
         e3 = check_array(euler, "euler", 3)
@@ -233,8 +256,8 @@ class Motion:
         Per-frame local joint offsets, for skeletons whose joints translate too (BVH
         joints with position channels); ``None`` means the skeleton's rest offsets.
     frames : ndarray, shape (F,), optional
-        The video frame (0-based, possibly fractional) of each sample, strictly
-        increasing; ``None`` means ``0, 1, ..., F - 1``.  A motion sampled at chosen
+        The video frame (0-based, possibly fractional) of each sample; ``None`` means
+        ``0, 1, ..., F - 1``.  A motion sampled at chosen
         frames (``KeyframeSet.interpolate(frames=...)``) keeps them, so its
         :attr:`times` are the video's.
     """
@@ -264,7 +287,7 @@ class Motion:
                 raise HumocapError(f"offsets: expected shape ({len(self.rotations)}, {n}, 3), "
                                    f"got {self.offsets.shape}")
         if self.frames is not None:
-            f = check_times(self.frames, "frames", increasing=True)
+            f = check_times(self.frames, "frames")
             if f.shape != (len(self.rotations),):
                 raise HumocapError(f"frames: expected one frame per sample ({len(self.rotations)}), "
                                    f"got shape {f.shape}")
@@ -277,8 +300,8 @@ class Motion:
 
     @property
     def uniform(self) -> bool:
-        """Whether the samples are consecutive frames (every frame from the first on)."""
-        return self.frames is None or bool(np.all(np.diff(self.frames) == 1.0))
+        """Whether the samples are the frames 0, 1, ..., F - 1 (no :attr:`frames` given)."""
+        return self.frames is None
 
     @property
     def n_frames(self) -> int:
@@ -286,6 +309,13 @@ class Motion:
 
     def __len__(self) -> int:
         return len(self.rotations)
+
+    def check_uniform(self, what: str) -> None:
+        """Raise unless the samples are every frame 0..F-1 (what BVH, CSV and H-Anim's
+        frame-by-frame export store); ``what`` names the format in the message."""
+        if self.frames is not None:
+            raise HumocapError(f"motion: {what} stores every frame from 0, but this motion is sampled at "
+                               "chosen frames (Motion.frames); interpolate it without frames= first")
 
     @property
     def times(self) -> np.ndarray:
@@ -370,9 +400,10 @@ class KeyframeSet:
         if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
             if not (isinstance(n, float) and n.is_integer() and n >= 1):
                 raise HumocapError(f"n_frames: expected a positive whole number, got {n!r}")
-        if n > MAX_FRAMES:
-            raise HumocapError(f"n_frames: {n} frames is more than humocap handles ({MAX_FRAMES:,}: "
-                               "11 hours at 25 fps; see humocap.motion.MAX_FRAMES)")
+        limit = frame_limit(len(self.skeleton))
+        if n > limit:
+            raise HumocapError(f"n_frames: {n} frames is more than humocap handles for {len(self.skeleton)} "
+                               f"joints ({limit:,}; see humocap.motion.frame_limit)")
         n = int(n)
         keys = self.__dict__.get("_keys")
         if keys:
@@ -386,7 +417,9 @@ class KeyframeSet:
         return n
 
     # --------------------------------------------------------------- editing
-    def _frame(self, frame: int, name: str = "frame") -> int:
+    def check_frame(self, frame: object, name: str = "frame") -> int:
+        """``frame`` as an int if it is a whole frame index of this set (0 to n_frames - 1),
+        else a :class:`HumocapError` naming ``name``."""
         if isinstance(frame, (bool, np.bool_)) or not isinstance(frame, (int, np.integer)):
             raise HumocapError(f"{name}: expected a whole frame index, got {frame!r}")
         frame = int(frame)
@@ -415,13 +448,13 @@ class KeyframeSet:
 
     def set(self, frame: int, pose: Pose) -> None:
         """Record ``pose`` as the key at ``frame`` (replacing any key there)."""
-        frame = self._frame(frame)
+        frame = self.check_frame(frame)
         self._keys[frame] = self._accept(pose)
 
     def update(self, keys: Mapping[int, Pose] | Iterable[tuple[int, Pose]]) -> None:
         """Record many keys at once (all or none: nothing changes if one is bad)."""
         items = list(keys.items() if isinstance(keys, Mapping) else keys)
-        checked = {self._frame(f, f"keys[{i}].frame"): self._accept(p, f"keys[{i}].pose")
+        checked = {self.check_frame(f, f"keys[{i}].frame"): self._accept(p, f"keys[{i}].pose")
                    for i, (f, p) in enumerate(items)}
         self._keys.update(checked)
 
@@ -469,7 +502,7 @@ class KeyframeSet:
 
     def move(self, frame: int, to: int) -> None:
         """Move the key at ``frame`` to frame ``to`` (which must be free)."""
-        to = self._frame(to, "to")
+        to = self.check_frame(to, "to")
         if frame not in self._keys:
             raise HumocapError(f"frame: there is no key at frame {frame}")
         if to != frame and to in self._keys:
@@ -528,13 +561,13 @@ class KeyframeSet:
         Rotations by ``method`` (one of :data:`humocap.interpolation.METHODS`); the root
         translation linearly, or by a C¹ cubic with ``"spline"``.  Frames before the first
         key hold the first key's pose, frames after the last hold the last.  With
-        ``frames`` (strictly increasing, fractional allowed) the motion keeps them as its
+        ``frames`` (any frame numbers, fractional allowed) the motion keeps them as its
         :attr:`Motion.frames`, so its times are the video's.
         """
         method = check_method(method)
         kt, roots, quats, euler = self._stacked()
         t = (np.arange(self.n_frames, dtype=float) if frames is None
-             else check_times(frames, "frames", increasing=True))
+             else check_times(frames, "frames"))
         rot = interpolate_rotations(kt, quats, t, method, order=list(self.skeleton.euler_orders),
                                     key_euler=euler, extrapolate="hold")
         return Motion(interpolate_positions(kt, roots, t, cubic=method == "spline"), rot, self.fps,
@@ -601,7 +634,7 @@ class KeyframeSet:
         save(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "KeyframeSet":
+    def load(cls, path: str | os.PathLike) -> KeyframeSet:
         """Read a key-frame file, validating every field."""
         from .io.keyframes import load
         return load(path)
@@ -610,7 +643,7 @@ class KeyframeSet:
 def _between(a: int, b: int) -> str:
     """The advice for a turn between the keys at frames a < b."""
     if b - a < 2:
-        return (f"No frame lies between these adjacent keys: move one of them further away, or "
+        return ("No frame lies between these adjacent keys: move one of them further away, or "
                 "make the turn smaller.")
     return f"Add a key in between, e.g. at frame {(a + b) // 2}."
 

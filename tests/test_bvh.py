@@ -15,16 +15,17 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import bvh_reference  # tests/ is on sys.path (pytest's rootdir-relative import)
 import numpy as np
 import pytest
+from conftest import time_limit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import bvh_reference  # tests/ is on sys.path (pytest's rootdir-relative import)
+import humocap.motion
 from humocap import FileFormatError, HumocapError, Motion, Skeleton, forward_kinematics
 from humocap.io import bvh
 from humocap.rotations import quat_angle, quat_from_euler
-from conftest import time_limit
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh"
 
@@ -51,7 +52,7 @@ def data_file(name: str) -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def read_real(name: str) -> bvh.BvhFile:
     return bvh.read(data_file(name), up_axis=REAL[name][0])
 
@@ -124,7 +125,7 @@ class J:
     name: str
     offset: tuple[float, float, float]
     channels: tuple[str, ...]
-    children: list["J"] = field(default_factory=list)
+    children: list[J] = field(default_factory=list)
     end_site: tuple[float, float, float] | None = None
 
     def walk(self):
@@ -512,6 +513,30 @@ def test_bad_arguments_to_load_are_humocap_errors(tmp_path):
         bvh.load(path, scale=0)
     with pytest.raises(FileNotFoundError, match="no such BVH file"):
         bvh.load(tmp_path / "missing.bvh")
+    with pytest.raises(FileFormatError, match="is a folder, expected a .bvh file"):
+        bvh.load(tmp_path)
+
+
+def test_more_joints_than_max_joints_are_refused_quickly(tmp_path):
+    """Found by tests/test_fuzz.py: 200,000 nested joints took 30 s to read."""
+    n = bvh.MAX_JOINTS + 1
+    body = "".join(f"JOINT n{k}\n{{\nOFFSET 0 1 0\n" for k in range(n - 1)) + "}\n" * (n - 1)
+    lines = SMALL[:5] + body.splitlines() + SMALL[5:]
+    path = write(tmp_path, "many.bvh", "\n".join(lines) + "\n")
+    with time_limit(5.0), pytest.raises(FileFormatError, match="more than the limit of 4096 joints") as caught:
+        bvh.load(path)
+    assert caught.value.line == 5 + 3 * bvh.MAX_JOINTS - 2       # the JOINT line of joint 4097
+
+
+def test_the_frame_limit_follows_from_the_memory_budget(tmp_path, monkeypatch):
+    """frames × joints × 32 bytes ≤ MAX_MOTION_BYTES, checked at 'Frames:' before the values."""
+    assert bvh.frame_limit(16) * 16 * 32 == bvh.MAX_MOTION_BYTES == 512 * 2**20
+    assert bvh.frame_limit(3) == bvh.MAX_MOTION_BYTES // 96
+    monkeypatch.setattr(humocap.motion, "MAX_MOTION_BYTES", 3 * 32 * 2)          # 2 frames of 3 joints
+    path = write(tmp_path, "small.bvh", "\n".join(SMALL) + "\n")
+    with pytest.raises(FileFormatError, match="'Frames: 3' is more than the limit of 2 frames") as caught:
+        bvh.load(path)
+    assert caught.value.line == at(SMALL, "Frames:")
 
 
 # ============================================================================ bad files
@@ -637,6 +662,17 @@ BAD_FILES = {
                       + SMALL[at(SMALL, "MOTION") - 1:], at(SMALL, "MOTION"),
                       r"got a second ROOT \(files with several skeletons are not supported\)"),
     "a binary file": (["HIERARCHY\x00\x01"], 1, r"NUL bytes"),
+    # issue 13: int() of 5000 digits raised a raw ValueError (Exceeds the limit (4300 digits))
+    "a 5000-digit frame count": (edit(SMALL, "Frames:", "Frames: " + "9" * 5000), at(SMALL, "Frames:"),
+                                 r"'Frames: 99999999999999999999…' is more than the limit of 5592405 "
+                                 r"frames for 3 joints \(frames × joints × 32 bytes ≤ MAX_MOTION_BYTES"),
+    "a frame count over the memory budget": (edit(SMALL, "Frames:", "Frames: 5592406"), at(SMALL, "Frames:"),
+                                             r"more than the limit of 5592405 frames for 3 joints"),
+    "a 5000-digit channel count": (edit(SMALL, "CHANNELS 3", "\t\tCHANNELS " + "9" * 5000 + " Zrotation"),
+                                   at(SMALL, "CHANNELS 3"),
+                                   r"number of channels from 0 to 6 after CHANNELS, got '99999999999999999999'…"),
+    "a value out of range": (SMALL[:-1] + [SMALL[-1].replace("20", "1e308")], LAST,
+                             r"got '1e308', which is out of range \(expected at most 1e\+09"),
 }
 
 
@@ -661,7 +697,7 @@ GARBAGE = ["", "{", "}", "nan", "inf", "-1e999", "1e308", "JOINT", "End", "Site"
            "1.2.3", "Xrotation", "Xposition", "\x00", "\u00e9", "1_0", "\uff11"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def fuzz_bases() -> tuple[list[str], ...]:
     """Real files, the long ones cut to their hierarchy and 20 frames (fast to load)."""
     bases = []

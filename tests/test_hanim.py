@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA, assert_quat_equal, random_quats
+from conftest import SHARED_DATA, assert_quat_equal, random_quats, time_limit
 from scipy.spatial.transform import Rotation, Slerp
 
 from humocap import (
@@ -38,7 +38,6 @@ from humocap import (
 )
 from humocap.io import bvh, hanim
 from humocap.rotations import quat_from_axis_angle, quat_multiply
-from conftest import time_limit
 
 DATA = SHARED_DATA / "hanim"
 LOA1 = "LOA1_WalkAnimation.x3d"
@@ -374,7 +373,7 @@ def test_segment_capsules_reach_the_skeletons_segment_ends(tmp_path):
     scene = read_scene(path)
     assert not any(n.type == "TimeSensor" for n in scene.nodes) and not scene.routes
     rest, _ = forward_kinematics(SK, SK.offsets[0], np.tile([1.0, 0, 0, 0], (len(SK), 1)))
-    for j, name in enumerate(SK.joint_names):
+    for j, _name in enumerate(SK.joint_names):
         if SK.segment_radii[j] == 0:
             continue
         seg = scene.defs["hanim_" + SK.segment_names[j]]
@@ -915,7 +914,11 @@ BAD = [
      "l_hip_rotation_interpolator.key"),
     (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='0'"), "positive time",
      "humocap_clock.cycleInterval"),
-    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e300'"), "frames are not read", None),
+    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e300'"), "out of range",
+     "humocap_clock.cycleInterval"),
+    # 1e5 s at the file's 30 fps: 3,000,001 frames × 16 joints, over the memory budget
+    (lambda t: sub(t, r"cycleInterval='[^']*'", "cycleInterval='1e5'"),
+     "more than 1048576 frames are not read (the limit for 16 joints", None),
     (lambda t: sub(t, r"(DEF='hanim_l_hip' name='l_hip' center=')", r"\g<1>1e999 "),
      "too large", "hanim_l_hip.center"),
     (lambda t: sub(t, r"(DEF='hanim_l_hip' name='l_hip' center=')", r"\g<1>1 "),
@@ -967,6 +970,60 @@ def test_bad_import_arguments(tmp_path):
         hanim.load_x3d(data_file(LOA1), fps=0)
     with pytest.raises(FileNotFoundError):
         hanim.load_x3d(tmp_path / "missing.x3d")
+    with pytest.raises(FileFormatError, match="is a folder, expected an .x3d file") as caught:
+        hanim.load_x3d(tmp_path)                           # issue 13: was IsADirectoryError
+    assert caught.value.path == str(tmp_path)
+
+
+def test_elements_nested_deeper_than_max_depth_are_refused(tmp_path):
+    text = data_file(LOA1).read_text()
+    scene = text.index("<Scene>") + len("<Scene>")
+    path = tmp_path / "deep.x3d"
+    n = hanim.MAX_DEPTH
+    path.write_text(text[:scene] + "<Group>" * n + "</Group>" * n + text[scene:])
+    with time_limit(5.0), pytest.raises(FileFormatError, match="nested more than 10000 deep") as caught:
+        hanim.load_x3d(path)
+    assert caught.value.line == text[:scene].count("\n") + 1
+
+
+def test_a_prototype_animation_in_a_large_document_is_read_in_one_pass(tmp_path, monkeypatch):
+    """Found by tests/test_fuzz.py: every interpolator of a prototype scanned the whole
+    document for its instance (LOA1 after 200,000 Groups: 6.5 s, 2.7 s now).  Counted,
+    not timed: the elements the reader walks (its element tree's ``iter``) stay within a
+    few passes over the document, not one per interpolator."""
+    from humocap.io.hanim import read
+    text = data_file(LOA1).read_text()
+    scene = text.index("<Scene>") + len("<Scene>")
+    path = tmp_path / "nested.x3d"
+    n = 20_000
+    path.write_text(text[:scene] + "<Group/>" * n + text[scene:])
+    walked = []
+    plain = read._El.iter
+    monkeypatch.setattr(read._El, "iter", lambda self: (walked.append(1) or el for el in plain(self)))
+    with pytest.warns(UserWarning, match="no joint l_midtarsal"):
+        assert hanim.read_x3d(path, fps=12).info.matched == read_loa1().info.matched
+    elements = n + text.count("<") - text.count("</") - text.count("<!") - text.count("<?")
+    print(f"walked {len(walked)} elements for a document of {elements}")
+    assert len(walked) <= 2 * 2 * elements                  # two reads: this file and LOA1's own
+
+
+@pytest.mark.parametrize("suffix", SAVERS)
+def test_a_chain_of_1000_joints_is_written_without_recursion(tmp_path, suffix):
+    """Issue 13: the serialisers recursed once per joint level (RecursionError at 1,000)."""
+    n = 1000
+    chain = Skeleton(tuple(f"j{i}" for i in range(n)), np.arange(n) - 1, np.tile([0, 0.01, 0], (n, 1)))
+    bend = np.tile([1.0, 0, 0, 0], (2, n, 1))
+    bend[1, :, :] = quat_from_axis_angle([0, 0, 1], np.radians(0.3))
+    motion = Motion(np.zeros((2, 3)), bend, 10, chain)
+    path = tmp_path / f"chain{suffix}"
+    SAVERS[suffix](path, chain, motion)
+    text = path.read_text()
+    assert text.count("DEF hanim_j999 Joint" if suffix == ".wrl" else "DEF='hanim_j999'") == 1
+    assert max(len(line) - len(line.lstrip(" ")) for line in text.splitlines()) <= 2 * 64 + 4
+    if suffix == ".x3d":                                   # and it reads back, every joint
+        back = hanim.read_x3d(path, skeleton=chain)
+        assert len(back.info.matched) == n
+        assert_quat_equal(back.keys[1].rotations, bend[1], atol=1e-12)
 
 
 # ============================================================================ fuzzing
@@ -975,7 +1032,8 @@ GARBAGE = ["", "nan", "NaN", "inf", "-1e999", "1e308", "1e308 1e308 1e308 1e308"
            "1_0", "\uff11", "true", "'", "1 " * 3000, "-0", "0x10", "1e20 1e20 1e20"]
 ATTRIBUTE = re.compile(r"""(\w+)=(?:'[^']*'|"[^"]*")""")
 NUMBER = re.compile(r"[-+]?\d*\.?\d+(?:[eE][-+]?\d+)?")
-INSERTS = ["key='1e308 2e308'", "cycleInterval='1e300'", "<", "&", "]]>", "<!ENTITY a 'b'>", "\x00", "<X3D>", "</Scene>", "<!DOCTYPE X3D []>",
+INSERTS = ["key='1e308 2e308'", "cycleInterval='1e300'", "<", "&", "]]>", "<!ENTITY a 'b'>", "\x00", "<X3D>",
+           "</Scene>", "<!DOCTYPE X3D []>",
            "<ROUTE fromNode='TIMER' fromField='fraction_changed' toNode='L_HIP_ANIMATOR' toField='set_fraction'/>"]
 
 
@@ -1040,7 +1098,7 @@ def mutate(text: str, rng: np.random.Generator) -> str:
     return "\n".join(lines)
 
 
-FUZZ_EXAMPLES = 2000
+FUZZ_EXAMPLES = 500       # the bigger, process-isolated campaign: tests/test_fuzz.py, benchmarks/bench_fuzz.py
 
 
 def test_mutated_files_load_or_raise_file_format_error_only(tmp_path):

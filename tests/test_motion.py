@@ -6,11 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import assert_quat_equal, random_quats
 
 from humocap import HumocapError, KeyframeSet, Motion, Pose, Skeleton
 from humocap.interpolation import METHODS
 from humocap.rotations import quat_angle, quat_from_axis_angle, quat_from_euler
-from conftest import assert_quat_equal, random_quats
 
 
 @pytest.fixture
@@ -216,7 +216,7 @@ def test_interpolate_at_chosen_frames_keeps_the_video_times(sk):
     full = ks.interpolate("slerp")
     np.testing.assert_array_equal(m.rotations, full.rotations[[10, 20, 30]])
     with pytest.raises(HumocapError, match="frames"):
-        ks.interpolate("slerp", frames=[30, 20])
+        ks.interpolate("slerp", frames=[30, np.nan])
 
 
 def test_snapshot_and_restore_bring_back_keys_and_camera(sk):
@@ -276,12 +276,12 @@ def test_pose_batch_checks_many_keys_at_once_and_names_the_bad_one(sk, rng):
 
 
 def test_n_frames_is_bounded_by_memory(sk):
-    from humocap.motion import MAX_FRAMES
+    from humocap.motion import MAX_FRAMES, frame_limit
     with pytest.raises(HumocapError, match="more than humocap handles"):
         KeyframeSet(sk, 25, 10**9)
     with pytest.raises(HumocapError, match="more than humocap handles"):
         KeyframeSet(sk, 25, 10**400)
-    assert KeyframeSet(sk, 25, MAX_FRAMES).n_frames == MAX_FRAMES
+    assert KeyframeSet(sk, 25, MAX_FRAMES).n_frames == MAX_FRAMES == frame_limit(len(sk))
     for bad in (True, 2.5, "100", 0):
         with pytest.raises(HumocapError, match="n_frames"):
             KeyframeSet(sk, 25, bad)

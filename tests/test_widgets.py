@@ -59,7 +59,8 @@ def test_a_joint_slider_poses_the_model_records_a_key_and_changes_the_image(edit
     doc = saved(editor)
     assert [k["frame"] for k in doc["keys"]] == [0]
     assert doc["keys"][0]["euler"]["l_elbow"][0] == pytest.approx(np.radians(-90))
-    assert editor.status.value.startswith("1 key · autosaved")           # said once it is true
+    status = editor.status.value.split("<br>")[0].split(" · ")
+    assert status[0] == "1 key" and any(p.startswith("autosaved ") for p in status)   # said once true
 
 
 def test_body_translation_slider_moves_the_root(editor):
@@ -256,13 +257,94 @@ def test_view_state_is_saved_without_a_key_change(editor):
 
 
 def test_export_refuses_to_overwrite_the_video(editor):
+    editor.buttons["set_key"].click()                                  # something to export
     before = editor.video.path.read_bytes()
-    with pytest.raises(HumocapError, match="the video being posed"):
+    with pytest.raises(HumocapError, match="that is the input video"):
         editor.export_video(editor.video.path, progress=False)
     assert editor.video.path.read_bytes() == before
 
 
 def test_export_refuses_a_codec_before_any_work(editor, tmp_path):
+    editor.buttons["set_key"].click()
     with pytest.raises(HumocapError, match=r"overlay\.avi: codec: expected one of .* got 'h264'"):
         editor.export_video(tmp_path / "overlay.avi", codec="h264")     # progress bar: not shown
     assert list(tmp_path.glob("*overlay*")) == []
+
+
+def test_a_shorter_video_keeps_every_key_and_says_which_lie_past_its_end(clip, tmp_path):
+    # before: the editor set keys.n_frames = len(video) and its next autosave wrote a file
+    # that KeyframeSet.load refused ("frame 150 is outside the video")
+    from humocap import Pose, Skeleton
+    sk = Skeleton.humanoid()
+    path = tmp_path / "long.humocap.json"
+    keys = KeyframeSet(sk, 20, 200)
+    keys.set(10, Pose.rest(sk))
+    keys.set(150, Pose.rest(sk).with_joint(sk, "l_elbow", [-60, 0, 0], degrees=True))
+    keys.save(path)
+    ed = PoseEditor(clip, path)                                   # the clip has 40 frames
+    try:
+        ed.wait()
+        assert "keys at frames 150 lie past its end" in ed.notice
+        assert any("key at frame 150 is outside the video" in str(w)
+                   for w in ed.keys.check(video_frames=len(ed.video)))
+        ed.go_to(10)
+        ed.session.set_joint("l_knee", np.radians([20.0, 0, 0]))  # an edit: autosaved
+        ed.session.flush()
+    finally:
+        ed.close()
+    back = KeyframeSet.load(path)                                 # the file still opens...
+    assert back.frames == [10, 150] and back.n_frames == 200     # ...with every key
+
+
+def test_undo_after_a_focal_change_restores_the_focal_not_the_pose(editor):
+    # before: the focal change was not in the history, and undo took back the pose edit before it
+    editor.go_to(5)
+    editor.sliders["l_elbow.x"].value = -45.0
+    editor.wait()
+    pose_after_edit = editor.session.pose
+    focal0 = editor.camera.focal
+    motions = editor.session.motion("slerp")                    # cached interpolation
+    editor.focal.value = focal0 * 1.5
+    editor.wait()
+    assert editor.camera.focal == pytest.approx(focal0 * 1.5, rel=1e-3)
+    assert editor.session.motion("slerp") is motions            # a camera change is not a key change
+    editor.buttons["undo"].click()
+    editor.wait()
+    assert editor.camera.focal == pytest.approx(focal0)         # the focal comes back...
+    assert editor.focal.value == pytest.approx(focal0, rel=1e-3)
+    assert editor.session.pose == pose_after_edit               # ...and the pose edit stays
+    assert saved(editor)["camera"]["focal"] == pytest.approx(focal0)
+
+
+def test_a_second_editor_on_the_same_file_is_told_and_offered_the_ways_out(clip, tmp_path):
+    # before: both editors said "autosaved" and the last writer's keys silently won
+    path = tmp_path / "shared.humocap.json"
+    a = PoseEditor(clip, path)
+    a.wait()
+    a.session.flush()
+    b = PoseEditor(clip, path)
+    try:
+        b.wait()
+        a.go_to(3)
+        a.sliders["l_knee.x"].value = 30.0
+        a.wait()
+        a.session.flush()                                          # A's key is in the file
+        b.go_to(9)
+        b.sliders["l_elbow.x"].value = -60.0
+        with pytest.raises(HumocapError, match="NOT overwritten"):
+            b.wait()                                               # B's write is refused...
+        b._update_status()
+        assert "NOT SAVED: another editor changed the key file" in b.status.value
+        assert b.conflict_row.layout.display == ""                 # ...and the ways out are shown
+        assert [k["frame"] for k in saved(a)["keys"]] == [3]       # A's keys are intact
+        b.buttons["merge"].click()
+        b.session.flush()
+        assert [k["frame"] for k in json.loads(path.read_text())["keys"]] == [3, 9]   # both
+        b._update_status()
+        assert b.conflict_row.layout.display == "none" and "NOT SAVED" not in b.status.value
+    finally:
+        for ed in (b, a):
+            try:
+                ed.close()
+            except HumocapError:                                   # A is now the stale one
+                pass

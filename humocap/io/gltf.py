@@ -32,7 +32,8 @@ file to move around and no sidecar ``.bin`` to lose), chosen by the path's exten
   more than :data:`humocap.motion.NEAR_HALF_TURN` (170°), so that no segment is near the
   half turn at which the way round depends on rounding (the midpoint lies on humocap's
   slerp arc, so the motion is unchanged).  Any other ``method`` is baked: the motion
-  interpolated at every frame.
+  interpolated at every frame.  A :class:`humocap.Motion` (a sampled animation, e.g. a
+  BVH clip) is written frame by frame, with or without a ``method``.
 
 Clients
 -------
@@ -70,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..errors import HumocapError
 from ..interpolation import METHODS
 from ..motion import NEAR_HALF_TURN, KeyframeSet, Motion
@@ -110,20 +111,28 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeS
         A Motion is written frame by frame.  A KeyframeSet is written as its keys (see
         the module notes), or baked with ``method``.
     method : str, optional
-        For a KeyframeSet only: ``"slerp"`` (default) writes the keys, glTF's ``LINEAR``
+        For a KeyframeSet: ``"slerp"`` (default) writes the keys, glTF's ``LINEAR``
         sampler being slerp; any other of :data:`humocap.METHODS` writes
-        ``motion.interpolate(method)`` at every frame.
+        ``motion.interpolate(method)`` at every frame.  A Motion is already sampled:
+        every frame is written whatever the (valid) method, as :func:`humocap.io.hanim.save_x3d`
+        does, so one call serves key frames and motions alike (``humocap export``).
 
     Raises
     ------
     HumocapError
         For another extension, a skeleton that does not match the motion, a motion
-        without frames, a ``method`` with a Motion, or an unknown method.
+        without frames, or an unknown method.
 
     Examples
     --------
-    >>> save("walk.glb", skeleton, motion)                      # doctest: +SKIP
-    >>> save("keys.gltf", keys.skeleton, keys)                  # doctest: +SKIP
+    >>> from humocap.io import bvh
+    >>> from humocap.retarget import keys_from_motion, retarget
+    >>> skeleton, motion = bvh.load("walk.bvh")
+    >>> save("walk.glb", skeleton, motion)                      # every frame
+    >>> keys = keys_from_motion(retarget(motion), every=18)
+    >>> save("keys.gltf", keys.skeleton, keys)                  # the keys, slerp in between
+    >>> open("walk.glb", "rb").read(4)
+    b'glTF'
     """
     suffix = Path(path).suffix.lower()
     if suffix not in (".glb", ".gltf"):
@@ -157,11 +166,14 @@ def _sampled(motion: Motion | KeyframeSet, method: str | None) -> tuple[np.ndarr
         return frames, motion.interpolate("slerp", frames=frames)
     if not isinstance(motion, Motion):
         raise HumocapError(f"motion: expected a humocap Motion or KeyframeSet, got {type(motion).__name__}")
-    if method is not None:
-        raise HumocapError("method: applies to a KeyframeSet only; a Motion is written frame by frame")
+    if method is not None and method not in METHODS:
+        raise HumocapError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if not len(motion):
         raise HumocapError("motion: has no frames")
-    return np.arange(len(motion), dtype=float), motion
+    frames = motion.frame_indices                       # the video's frames (Motion.frames)
+    if np.any(np.diff(frames) <= 0):
+        raise HumocapError("motion: its frames (Motion.frames) must increase for glTF's animation times")
+    return frames, motion
 
 
 def _key_frames(keys: KeyframeSet) -> np.ndarray:

@@ -17,7 +17,8 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
       "skeleton": {"symmetric": true, "joints": [
           {"name": "HumanoidRoot", "parent": null, "offset": [x, y, z],
            "euler_order": "XYZ", "limits_deg": [[lo, hi] × 3],   # null = unlimited
-           "segment": {"name": "", "start": [..], "end": [..], "radius": r}}, …]},
+           "segment": {"name": "", "start": [..], "end": [..], "radius": r}}, …],
+          "sites": [{"name": "head_top", "joint": "skullbase", "offset": [x, y, z]}, …]},  # optional
       "keys": [
           {"frame": 0, "root_position": [x, y, z],
            "rotations": {"HumanoidRoot": [w, x, y, z], …},       # every joint
@@ -33,28 +34,45 @@ Writes are atomic (:mod:`humocap.io.files`): a crash or a kill at any moment lea
 either the old file or the new one, never a torn one.
 Loading validates every field and raises :class:`humocap.errors.FileFormatError`
 naming the file and the field.  Nothing in a file is executed (plain ``json``).
+Saving runs the same checks first (:func:`dumps`), so humocap never writes a file that it
+would refuse to load.
+
+Limits: integers of more than 18 digits are refused (they cannot be frame counts or
+positions); ``n_frames`` is refused when the motion interpolated over it would not fit
+:data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions; the budget
+every reader shares; see :func:`max_frames`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import itertools
 import json
 import math
+import operator
 import os
+import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import FileFormatError, HumocapError
-from ..motion import KeyframeSet, Pose
-from ..rotations import EULER_ORDERS
+from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose, frame_limit
+from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
-from .files import atomic_write_text
+from .files import FileStamp, atomic_write_text, read_stamped
 
-__all__ = ["FORMAT", "VERSION", "save", "load", "to_dict", "from_dict", "atomic_write_text"]
+__all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
+           "dumps", "loads", "to_dict", "from_dict", "atomic_write_text"]
 
 FORMAT = "humocap-keyframes"
 VERSION = 1
+
+_MAX_INT_DIGITS = 18          # |n| < 10**18: exact in int64, far below float overflow
+_EULER_TOL = 1e-6             # rad: entered Euler angles and their quaternion must agree
 
 _CONVENTIONS = {
     "quaternion": "Hamilton (w, x, y, z), unit, local to the parent joint",
@@ -65,9 +83,16 @@ _CONVENTIONS = {
 }
 
 
+def max_frames(n_joints: int) -> int:
+    """The most frames a key file for ``n_joints`` joints may have: the motion interpolated
+    over them fits the memory budget :data:`humocap.motion.MAX_MOTION_BYTES` (``frames ×
+    joints × 4 × 8`` bytes, :func:`humocap.motion.frame_limit`), as ``KeyframeSet`` checks."""
+    return frame_limit(n_joints)
+
+
 # ----------------------------------------------------------------------------- writing
 def to_dict(keys: KeyframeSet) -> dict[str, Any]:
-    """The JSON-ready document for a KeyframeSet."""
+    """The JSON-ready document for a KeyframeSet (not checked: see :func:`dumps`)."""
     sk = keys.skeleton
     doc_keys = []
     for frame, pose in keys.items():
@@ -89,11 +114,34 @@ def to_dict(keys: KeyframeSet) -> dict[str, Any]:
     }
 
 
-def save(keys: KeyframeSet, path: str | os.PathLike) -> None:
-    """Write ``keys`` to ``path`` atomically."""
+def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>", *,
+          check: bool = True) -> str:
+    """The text of the key-frame file for ``keys``, checked as :func:`load` checks a file.
+
+    ``check=False`` skips the checks (a rescue copy of keys that cannot be saved as they
+    are, to be repaired by hand).
+
+    Raises
+    ------
+    FileFormatError
+        If :func:`load` would refuse the result (e.g. a key at frame 150 with
+        ``n_frames`` 100), naming ``path`` and the field; nothing is written then.
+    """
     if not isinstance(keys, KeyframeSet):
         raise HumocapError(f"keys: expected a KeyframeSet, got {type(keys).__name__}")
-    atomic_write_text(path, _format(to_dict(keys)) + "\n")
+    doc = to_dict(keys)
+    if check:
+        _validate(doc, _Reader(path, writing=True))
+        return _format(doc) + "\n"
+    return json.dumps(doc, ensure_ascii=False, default=repr) + "\n"
+
+
+def save(keys: KeyframeSet, path: str | os.PathLike) -> FileStamp:
+    """Write ``keys`` to ``path`` atomically, after the checks :func:`load` makes.
+
+    Returns the new file's :class:`~humocap.io.files.FileStamp`.
+    """
+    return atomic_write_text(path, dumps(keys, path))
 
 
 def _format(value: Any, depth: int = 0, key: str = "") -> str:
@@ -112,13 +160,29 @@ def _format(value: Any, depth: int = 0, key: str = "") -> str:
 
 
 # ----------------------------------------------------------------------------- reading
+class _Digits(str):
+    """An integer literal too long to be a number in a key file (kept as its digits)."""
+
+
+def _parse_int(text: str) -> int | _Digits:
+    return int(text) if len(text.lstrip("-")) <= _MAX_INT_DIGITS else _Digits(text)
+
+
+def _huge(v: Any) -> bool:
+    """A whole number a key file cannot hold: more than 18 digits (read, or about to be written)."""
+    return isinstance(v, _Digits) or (type(v) is int and abs(v) >= 10 ** _MAX_INT_DIGITS)
+
+
 class _Reader:
     """Typed access to a parsed document that reports the failing field."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, writing: bool = False):
         self.path = os.fspath(path)
+        self.writing = writing
 
     def fail(self, field: str, message: str) -> FileFormatError:
+        if self.writing:
+            message = f"not saved, the file would not load: {message}"
         return FileFormatError(self.path, message, field=field)
 
     def get(self, obj: dict, key: str, where: str, *, optional: bool = False) -> Any:
@@ -131,11 +195,16 @@ class _Reader:
         return obj[key]
 
     def number(self, v: Any, field: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or _huge(v):
             raise self.fail(field, f"expected a number, got {_kind(v)}")
         if not math.isfinite(v):
             raise self.fail(field, f"expected a finite number, got {v}")
         return float(v)
+
+    def whole(self, v: Any, field: str, what: str) -> int:
+        if isinstance(v, bool) or type(v) is not int or _huge(v):
+            raise self.fail(field, f"expected {what}, got {_kind(v)}")
+        return v
 
     def vector(self, v: Any, n: int, field: str, what: str = "numbers") -> np.ndarray:
         if not isinstance(v, list) or len(v) != n:
@@ -144,7 +213,7 @@ class _Reader:
         return np.array([self.number(x, f"{field}[{i}]") for i, x in enumerate(v)])
 
     def string(self, v: Any, field: str) -> str:
-        if not isinstance(v, str):
+        if not isinstance(v, str) or isinstance(v, _Digits):
             raise self.fail(field, f"expected a string, got {_kind(v)}")
         return v
 
@@ -153,10 +222,33 @@ class _Reader:
             raise self.fail(field, f"expected a list, got {_kind(v)}")
         return v
 
+    def plain(self, v: Any, field: str) -> None:
+        """Check free-form JSON (video, camera, editor): finite numbers, no huge integers."""
+        stack = [(v, field)]
+        while stack:
+            value, where = stack.pop()
+            if _huge(value):
+                raise self.fail(where, f"expected a number of at most {_MAX_INT_DIGITS} digits, "
+                                f"got {_kind(value)}")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise self.fail(where, f"expected a finite number, got {value}")
+            if isinstance(value, dict):
+                for k, item in value.items():
+                    if not isinstance(k, str):
+                        raise self.fail(where, f"expected text keys, got {_kind(k)}")
+                    stack.append((item, f"{where}.{k}"))
+            elif isinstance(value, (list, tuple)):
+                stack.extend((item, f"{where}[{i}]") for i, item in enumerate(value))
+            elif not (value is None or isinstance(value, (str, bool, int, float))):
+                raise self.fail(where, f"expected a JSON value, got {type(value).__name__}")
+
 
 def _kind(v: Any) -> str:
     if v is None:
         return "null"
+    if _huge(v):
+        digits = len(v.lstrip("-")) if isinstance(v, _Digits) else int(math.log10(abs(v))) + 1
+        return f"a {digits}-digit whole number"
     return {bool: "true/false", str: "a string", list: "a list", dict: "an object",
             int: "a number", float: "a number"}.get(type(v), type(v).__name__)
 
@@ -214,26 +306,58 @@ def _skeleton(r: _Reader, d: Any) -> Skeleton:
     sym = r.get(d, "symmetric", "skeleton")
     if not isinstance(sym, bool):
         raise r.fail("skeleton.symmetric", f"expected true or false, got {_kind(sym)}")
+    site_names, site_joints, site_offsets = [], [], []
+    for i, site in enumerate(r.listof(r.get(d, "sites", "skeleton", optional=True) or [], "skeleton.sites")):
+        w = f"skeleton.sites[{i}]"
+        name = r.string(r.get(site, "name", w), f"{w}.name")
+        if name in names or name in site_names:
+            raise r.fail(f"{w}.name", f"site name {name!r} is not unique among the joints and sites")
+        joint = r.string(r.get(site, "joint", w), f"{w}.joint")
+        if joint not in names:
+            raise r.fail(f"{w}.joint", f"{joint!r} is not a joint of the skeleton")
+        site_names.append(name)
+        site_joints.append(names.index(joint))
+        site_offsets.append(r.vector(r.get(site, "offset", w), 3, f"{w}.offset"))
     try:
         return Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(orders),
                         np.array(limits), tuple(seg_names), np.array(starts), np.array(ends),
-                        np.array(radii), sym)
+                        np.array(radii), sym, tuple(site_names), np.array(site_joints, dtype=np.intp),
+                        np.array(site_offsets).reshape(-1, 3))
     except HumocapError as exc:
         raise r.fail("skeleton", str(exc)) from None
 
 
-def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
-    """Validate a parsed document and build the KeyframeSet."""
-    r = _Reader(path)
+class _Keys(NamedTuple):
+    """The keys of a document as arrays, every value checked."""
+
+    frames: np.ndarray          # (K,) int
+    roots: np.ndarray           # (K, 3)
+    quats: np.ndarray           # (K, J, 4), as written (unit within 1e-6)
+    euler: np.ndarray           # (E, J, 3), for the keys in `entered`
+    entered: np.ndarray         # (E,) indices of the keys with Euler angles
+
+
+class _Document(NamedTuple):
+    fps: float
+    n_frames: int
+    video: dict | None
+    camera: dict | None
+    notes: str
+    editor: dict | None
+    skeleton: Skeleton
+    keys: _Keys
+
+
+def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
+    """Every check of a parsed document (loading a file and, before writing, saving one).
+    ``keys``: the document's keys already as arrays (:func:`_stream`), else ``doc["keys"]``."""
     if not isinstance(doc, dict):
         raise r.fail("", f"expected a JSON object at the top, got {_kind(doc)}")
     fmt = doc.get("format")
     if fmt != FORMAT:
         raise r.fail("format", f"expected {FORMAT!r}: this is not a humocap key-frame file "
                      f"(format is {fmt!r})")
-    version = r.get(doc, "version", "")
-    if isinstance(version, bool) or not isinstance(version, int):
-        raise r.fail("version", f"expected a whole number, got {_kind(version)}")
+    version = r.whole(r.get(doc, "version", ""), "version", "a whole number")
     if version > VERSION:
         raise r.fail("version", f"the file is format version {version}, written by a newer humocap; "
                      f"this humocap reads versions up to {VERSION}. Upgrade humocap to open it")
@@ -243,46 +367,142 @@ def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> Key
     if fps <= 0:
         raise r.fail("fps", f"expected a positive frame rate, got {fps}")
     n_frames = r.get(doc, "n_frames", "")
-    if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
-        raise r.fail("n_frames", f"expected a positive whole number, got {n_frames!r}")
+    if isinstance(n_frames, bool) or type(n_frames) is not int or _huge(n_frames) or n_frames < 1:
+        raise r.fail("n_frames", f"expected a positive whole number, got "
+                     f"{_kind(n_frames) if _huge(n_frames) else repr(n_frames)}")
     video = r.get(doc, "video", "", optional=True)
     camera = r.get(doc, "camera", "", optional=True)
     editor = r.get(doc, "editor", "", optional=True)
     for name, v in (("video", video), ("camera", camera), ("editor", editor)):
         if v is not None and not isinstance(v, dict):
             raise r.fail(name, f"expected an object or null, got {_kind(v)}")
+        r.plain(v, name)
     notes = r.get(doc, "notes", "", optional=True) or ""
     notes = r.string(notes, "notes")
     skeleton = _skeleton(r, r.get(doc, "skeleton", ""))
-    out = KeyframeSet(skeleton, fps, n_frames, video=video, camera=camera, notes=notes, editor=editor)
+    limit = max_frames(len(skeleton))
+    if n_frames > limit:
+        need = n_frames * len(skeleton) * 32 / 1024 ** 3
+        bound = f"humocap.motion.MAX_MOTION_BYTES = {MAX_MOTION_BYTES / 1024 ** 2:g} MiB"
+        raise r.fail("n_frames", f"{n_frames} frames of {len(skeleton)} joints would need {need:.3g} GiB "
+                     f"for the interpolated motion (frames × joints × 4 × 8 bytes); the limit is "
+                     f"{bound}: at most {limit} frames for this skeleton")
+    if keys is None:
+        keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
+    else:
+        keys = _check_keys(r, keys, skeleton, n_frames)
+    return _Document(fps, n_frames, video, camera, notes, editor, skeleton, keys)
+
+
+def _keys(r: _Reader, entries: list, skeleton: Skeleton, n_frames: int) -> _Keys:
+    """The keys, checked in bulk (see :func:`_key_arrays` and :func:`_check_keys`)."""
+    return _check_keys(r, _key_arrays(r, entries, skeleton.joint_names), skeleton, n_frames)
+
+
+def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int = 0) -> _Keys:
+    """Key entries ``keys[offset:offset + len(entries)]`` as arrays, every value's type and
+    shape checked: one pass of dict look-ups, then numpy.  Anything irregular is handed
+    to :func:`_key_errors`, which names the field."""
+    n, nj = len(entries), len(names)
+    per_joint = operator.itemgetter(*names) if nj > 1 else (lambda d: (d[names[0]],))
+    frames, roots, quat_rows, euler_rows, entered = [], [], [], [], []
+    for k, entry in enumerate(entries):
+        try:
+            frame, rot, eul = entry["frame"], entry["rotations"], entry.get("euler")
+            roots.append(entry["root_position"])
+            if type(frame) is not int or type(rot) is not dict or len(rot) != nj:
+                raise KeyError
+            quat_rows.extend(per_joint(rot))             # all the joints, and only them
+            if eul is not None:
+                if type(eul) is not dict or len(eul) != nj:
+                    raise KeyError
+                euler_rows.extend(per_joint(eul))
+                entered.append(offset + k)
+        except (KeyError, TypeError, AttributeError):
+            _key_errors(r, entries, names, k, offset)
+        frames.append(frame)
+    roots_a = _numbers(roots, 3)
+    quats = _numbers(quat_rows, 4)
+    euler = _numbers(euler_rows, 3)
+    if roots_a is None or quats is None or euler is None:
+        _key_errors(r, entries, names, 0, offset)
+    return _Keys(np.array(frames, dtype=np.int64), roots_a, quats.reshape(n, nj, 4),
+                 euler.reshape(len(entered), nj, 3), np.array(entered, dtype=np.int64))
+
+
+def _joined(parts: list[_Keys], nj: int) -> _Keys:
+    if len(parts) == 1:
+        return parts[0]
+    if not parts:
+        return _Keys(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nj, 4)), np.zeros((0, nj, 3)),
+                     np.zeros(0, np.int64))
+    return _Keys(*(np.concatenate(arrays) for arrays in zip(*parts)))
+
+
+def _check_keys(r: _Reader, keys: _Keys, skeleton: Skeleton, n_frames: int) -> _Keys:
+    """The checks across keys, vectorised: frames inside the video and unique, unit
+    quaternions, entered Euler angles that describe the quaternions."""
     names = skeleton.joint_names
-    for k, entry in enumerate(r.listof(r.get(doc, "keys", ""), "keys")):
-        w = f"keys[{k}]"
-        frame = r.get(entry, "frame", w)
-        if isinstance(frame, bool) or not isinstance(frame, int):
-            raise r.fail(f"{w}.frame", f"expected a whole frame index, got {_kind(frame)}")
-        if not 0 <= frame < n_frames:
-            raise r.fail(f"{w}.frame", f"frame {frame} is outside the video (0 to {n_frames - 1})")
-        if frame in out:
-            raise r.fail(f"{w}.frame", f"a second key at frame {frame}")
-        root = r.vector(r.get(entry, "root_position", w), 3, f"{w}.root_position")
-        quats = _per_joint(r, r.get(entry, "rotations", w), names, 4, f"{w}.rotations",
-                           "numbers (w, x, y, z)")
-        norms = np.linalg.norm(quats, axis=1)
-        bad = np.flatnonzero(np.abs(norms - 1) > 1e-6)
+    frames, _, quats, euler, entered_a = keys
+
+    outside = np.flatnonzero((frames < 0) | (frames >= n_frames))
+    if outside.size:
+        k = int(outside[0])
+        raise r.fail(f"keys[{k}].frame", f"frame {frames[k]} is outside the video (0 to {n_frames - 1})")
+    order = np.argsort(frames, kind="stable")
+    again = order[1:][frames[order[1:]] == frames[order[:-1]]]
+    if again.size:
+        k = int(again.min())
+        raise r.fail(f"keys[{k}].frame", f"a second key at frame {frames[k]}")
+    norms = np.linalg.norm(quats, axis=-1)
+    bad = np.argwhere(np.abs(norms - 1) > 1e-6)
+    if bad.size:
+        k, j = map(int, bad[0])
+        raise r.fail(f"keys[{k}].rotations.{names[j]}",
+                     f"key at frame {frames[k]}: expected a unit quaternion, norm is {norms[k, j]:.6g}")
+    if len(entered_a):
+        off = quat_angle(quat_from_euler_per_joint(euler, skeleton.euler_orders), quats[entered_a])
+        bad = np.argwhere(off > _EULER_TOL)
         if bad.size:
-            j = int(bad[0])
-            raise r.fail(f"{w}.rotations.{names[j]}", f"expected a unit quaternion, norm is {norms[j]:.6g}")
-        euler = None
+            e, j = map(int, bad[0])
+            k = int(entered_a[e])
+            raise r.fail(f"keys[{k}].euler.{names[j]}",
+                         f"key at frame {frames[k]}: the Euler angles of {names[j]} describe another "
+                         f"rotation than keys[{k}].rotations.{names[j]} ({np.degrees(off[e, j]):.3g}° "
+                         f"apart; they must agree within {_EULER_TOL:g} rad)")
+    return keys
+
+
+def _numbers(rows: list, width: int) -> np.ndarray | None:
+    """``rows`` (lists of ``width`` finite JSON numbers) as an (N, width) array, or None."""
+    if not rows:
+        return np.zeros((0, width))
+    try:
+        if set(map(len, rows)) != {width}:
+            return None
+        # leaves of JSON numbers only (a string, object or list row shows its str leaves)
+        if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
+            return None                                  # strings, true/false, null, huge integers
+    except TypeError:                                    # a number or null where a list belongs
+        return None
+    a = np.array(rows, dtype=np.float64)
+    return a if np.isfinite(a).all() else None
+
+
+def _key_errors(r: _Reader, entries: list, names: tuple[str, ...], start: int, offset: int) -> None:
+    """Raise the error of the first irregular key from ``start`` on, naming its field
+    (``entries[k]`` is ``keys[offset + k]``)."""
+    for k in range(start, len(entries)):
+        entry = entries[k]
+        w = f"keys[{offset + k}]"
+        frame = r.get(entry, "frame", w)
+        r.whole(frame, f"{w}.frame", "a whole frame index")
+        r.vector(r.get(entry, "root_position", w), 3, f"{w}.root_position")
+        _per_joint(r, r.get(entry, "rotations", w), names, 4, f"{w}.rotations", "numbers (w, x, y, z)")
         e = r.get(entry, "euler", w, optional=True)
         if e is not None:
-            euler = _per_joint(r, e, names, 3, f"{w}.euler", "angles in radians")
-        try:
-            pose = Pose(root, quats, euler)
-        except HumocapError as exc:
-            raise r.fail(w, str(exc)) from None
-        out.set(frame, pose)
-    return out
+            _per_joint(r, e, names, 3, f"{w}.euler", "angles in radians")
+    raise r.fail("keys", "the keys are not as expected")      # pragma: no cover - a bulk check missed nothing
 
 
 def _per_joint(r: _Reader, obj: Any, names: tuple[str, ...], n: int, field: str, what: str) -> np.ndarray:
@@ -298,26 +518,191 @@ def _per_joint(r: _Reader, obj: Any, names: tuple[str, ...], n: int, field: str,
     return np.stack([r.vector(obj[name], n, f"{field}.{name}", what) for name in names])
 
 
-def load(path: str | os.PathLike) -> KeyframeSet:
-    """Read and validate a key-frame file."""
-    path = Path(path)
+def _build(d: _Document, r: _Reader) -> KeyframeSet:
+    """The KeyframeSet of a checked document: the poses made in bulk (:meth:`Pose.batch`)."""
+    ks = d.keys
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such key-frame file") from None
-    except IsADirectoryError:
-        raise FileFormatError(path, "is a directory, expected a key-frame file") from None
-    if not raw.strip():
-        raise FileFormatError(path, "the file is empty")
+        out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
+                          editor=d.editor)
+        plain = np.ones(len(ks.frames), dtype=bool)
+        plain[ks.entered] = False
+        poses: list[Pose | None] = [None] * len(ks.frames)
+        for rows, euler in ((ks.entered, ks.euler), (np.flatnonzero(plain), None)):
+            made = Pose.batch(d.skeleton, ks.roots[rows], ks.quats[rows], euler, name="keys")
+            for k, pose in zip(rows.tolist(), made):
+                poses[k] = pose
+        out.update(zip(ks.frames.tolist(), poses))
+    except HumocapError as exc:  # the checks above cover these; kept so nothing leaves unnamed
+        raise r.fail("keys", str(exc)) from None
+    return out
+
+
+def from_dict(doc: Any, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
+    """Validate a parsed document and build the KeyframeSet."""
+    r = _Reader(path)
+    return _build(_validate(doc, r), r)
+
+
+_WS = re.compile(r"[ \t\n\r]*")
+_CHUNK = 2048                 # keys parsed to Python objects at a time while streaming
+
+
+def _stream(text: str, r: _Reader) -> tuple[dict, _Keys] | None:
+    """The document without its keys, and the keys as arrays, parsed a chunk of keys at a
+    time so that the Python objects of only one chunk exist at once (memory: the arrays,
+    not a tree of 10⁸ floats).  For the layout humocap writes (the skeleton before the
+    keys); None for anything else or anything wrong, which :func:`loads` then parses
+    whole and reports exactly as ``json`` and :func:`_validate` do."""
+    scan = json.JSONDecoder(parse_int=_parse_int).scan_once
+    ws = _WS.match
     try:
-        text = raw.decode("utf-8")
+        i = ws(text, 0).end()
+        if text[i] != "{":
+            return None
+        doc: dict[str, Any] = {}
+        keys = None
+        i = ws(text, i + 1).end()
+        while True:
+            if text[i] != '"':
+                return None
+            name, i = scan(text, i)
+            i = ws(text, i).end()
+            if text[i] != ":" or name in doc:
+                return None
+            i = ws(text, i + 1).end()
+            if name == "keys":
+                if "skeleton" not in doc or text[i] != "[":
+                    return None
+                keys, i = _stream_keys(text, i, scan, r, _skeleton(r, doc["skeleton"]).joint_names)
+                doc[name] = None
+            else:
+                doc[name], i = scan(text, i)
+            i = ws(text, i).end()
+            if text[i] == ",":
+                i = ws(text, i + 1).end()
+                continue
+            if text[i] != "}" or ws(text, i + 1).end() != len(text) or keys is None:
+                return None
+            del doc["keys"]
+            return doc, keys
+    except (StopIteration, IndexError, ValueError, RecursionError):   # JSONDecodeError, FileFormatError
+        return None
+
+
+def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int]:
+    ws = _WS.match
+    parts, chunk, done = [], [], 0
+    i = ws(text, i + 1).end()
+    if text[i] == "]":
+        return _joined([], len(names)), i + 1
+    while True:
+        value, i = scan(text, i)
+        chunk.append(value)
+        if len(chunk) == _CHUNK:
+            parts.append(_key_arrays(r, chunk, names, done))
+            done += len(chunk)
+            chunk = []
+        i = ws(text, i).end()
+        if text[i] == ",":
+            i = ws(text, i + 1).end()
+        elif text[i] == "]":
+            break
+        else:
+            raise ValueError("expected , or ]")
+    if chunk:
+        parts.append(_key_arrays(r, chunk, names, done))
+    return _joined(parts, len(names)), i + 1
+
+
+def _text(raw: bytes, path: str | os.PathLike) -> str:
+    try:
+        return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})") from None
+        raise FileFormatError(path, f"not UTF-8 text (byte {exc.start})",
+                              line=raw.count(b"\n", 0, exc.start) + 1) from None
+
+
+@contextlib.contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """Pause the cyclic garbage collector: parsing makes millions of objects and no cycles,
+    and the collector's passes over them grow with the file (a fifth of a 10,000-key load)."""
+    was = gc.isenabled()
+    gc.disable()
     try:
-        doc = json.loads(text)
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+_DEEP = 200                   # nesting depth reported for a document json cannot parse (a key file has 5)
+_NESTING = re.compile(r'\\.|["\[\]{}]')
+
+
+def _deep_line(text: str) -> int | None:
+    """The line where ``text``'s nesting first passes :data:`_DEEP` levels (outside strings)."""
+    depth, in_string = 0, False
+    for m in _NESTING.finditer(text):
+        c = m.group()
+        if c == '"':
+            in_string = not in_string
+        elif in_string or len(c) == 2:
+            continue
+        elif c in "[{":
+            depth += 1
+            if depth > _DEEP:
+                return text.count("\n", 0, m.start()) + 1
+        else:
+            depth -= 1
+    return None
+
+
+def loads(text: str | bytes, path: str | os.PathLike = "<key-frame document>") -> KeyframeSet:
+    """Parse and validate the text of a key-frame file (``path`` names it in errors)."""
+    with _no_cycle_collection():
+        return _loads(text, path)
+
+
+def _loads(text: str | bytes, path: str | os.PathLike) -> KeyframeSet:
+    if isinstance(text, bytes):
+        text = _text(text, path)
+    if not text.strip():
+        raise FileFormatError(path, "the file is empty", line=1)
+    r = _Reader(path)
+    streamed = _stream(text, r)
+    if streamed is not None:
+        return _build(_validate(streamed[0], r, streamed[1]), r)
+    try:
+        doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as exc:
         hint = " (the file looks cut short)" if exc.pos >= len(text.rstrip()) else ""
         raise FileFormatError(path, f"not valid JSON: {exc.msg}{hint}", line=exc.lineno) from None
     except RecursionError:
-        raise FileFormatError(path, "not valid JSON: nested too deeply") from None
+        raise FileFormatError(path, f"not valid JSON: nested more than {_DEEP} levels deep",
+                              line=_deep_line(text)) from None
     return from_dict(doc, path)
+
+
+def load_stamped(path: str | os.PathLike) -> tuple[KeyframeSet, FileStamp]:
+    """Read and validate a key-frame file; also return the :class:`~humocap.io.files.FileStamp`
+    of the bytes read (to detect another writer later, see :class:`humocap.session.PoseSession`).
+
+    Stale temporary files of the file (left by a killed writer) are removed first.
+    """
+    path = Path(path)
+    try:
+        raw, stamp = read_stamped(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such key-frame file") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "is a directory, expected a key-frame file") from None
+    except PermissionError as exc:
+        raise FileFormatError(path, f"cannot be read: {exc.strerror or exc}") from None
+    text = _text(raw, path)
+    del raw                                   # a big file's bytes need not live beside its text
+    return loads(text, path), stamp
+
+
+def load(path: str | os.PathLike) -> KeyframeSet:
+    """Read and validate a key-frame file (see :func:`load_stamped`)."""
+    return load_stamped(path)[0]

@@ -1,0 +1,166 @@
+"""Benchmark: key files under SIGKILL and a second editor, and the time to load many keys.
+
+* **kills**: the campaign of ``tests/test_kill.py`` (200 forked writers of one key file,
+  in turn a ``PoseSession`` writing by its autosave thread, one writing by ``save()`` and
+  a plain ``KeyframeSet.save``, each SIGKILLed after a random 0-60 ms, then a second
+  editor that had the file open all along edits and saves): kills, torn files, temp files present after a
+  kill and left after the next open, conflicts detected / missed / false alarms.
+* **loading**: ``KeyframeSet.load`` of 10,000 keys (and with ``--big`` 130,000) of the
+  16-joint humanoid, every key with entered Euler angles (the editor's keys), best of 3
+  interleaved runs (1 for ``--big``), each in a fresh process: wall and CPU time and peak
+  resident memory (VmHWM), beside the same for ``json.load`` of the file alone (the floor
+  of the standard library's parser).
+
+Targets: no torn file, no temp file after an open, the second editor told every time; 10,000
+keys load in <= 1 s.  ``--write`` replaces this script's section of ``RESULTS.md``::
+
+    PYTHONPATH=. python benchmarks/bench_kill.py [--write] [--big] [--kills N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+from results import machine_info, publish  # noqa: E402
+from test_kill import run_kill_campaign  # noqa: E402
+
+from humocap import KeyframeSet, Pose, Skeleton  # noqa: E402
+
+SECTION = "## Key files: kill test and loading"
+
+PEAK = textwrap.dedent("""
+    import sys, time, json
+    path, what = sys.argv[1], sys.argv[2]
+    if what == "load":
+        from humocap import KeyframeSet
+    t, c = time.perf_counter(), time.process_time()
+    if what == "load":
+        n = len(KeyframeSet.load(path))
+    else:
+        with open(path, encoding="utf-8") as f:
+            n = len(json.load(f)["keys"])
+    seconds, cpu = time.perf_counter() - t, time.process_time() - c
+    peak = [int(l.split()[1]) for l in open("/proc/self/status") if l.startswith("VmHWM")][0]
+    print(n, seconds, cpu, peak / 1024)
+""")
+
+
+def key_file(folder: Path, n: int) -> Path:
+    """``n`` keys with entered Euler angles; written once, then its lines repeated."""
+    sk = Skeleton.humanoid()
+    rng = np.random.default_rng(7)
+    unit = min(n, 10_000)
+    keys = KeyframeSet(sk, 30, n)
+    for f in range(unit):
+        keys.set(f, Pose.from_euler(sk, rng.normal(size=3), rng.uniform(-3, 3, (len(sk), 3))))
+    path = folder / f"keys{n}.humocap.json"
+    keys.save(path)
+    if n == unit:
+        return path
+    text = path.read_text(encoding="utf-8")
+    head, rest = text.split('"keys": [\n', 1)
+    body, tail = rest.rsplit("\n ]", 1)
+    lines = body.split(",\n")
+    out = []
+    for r in range(-(-n // unit)):
+        for line in lines:
+            pre, post = line.split('"frame": ', 1)
+            frame, post = post.split(",", 1)
+            if int(frame) + unit * r < n:
+                out.append(f'{pre}"frame": {int(frame) + unit * r},{post}')
+    path.write_text(head + '"keys": [\n' + ",\n".join(out) + "\n ]" + tail, encoding="utf-8")
+    return path
+
+
+def child(path: Path, what: str) -> tuple[int, float, float, float]:
+    """Keys read, wall and CPU seconds, peak RSS (MB) of a fresh process that reads ``path``."""
+    out = subprocess.run([sys.executable, "-c", PEAK, str(path), what], capture_output=True, text=True,
+                         check=True, timeout=1800).stdout.split()
+    return int(out[0]), float(out[1]), float(out[2]), float(out[3])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--write", action="store_true", help="write the results to RESULTS.md")
+    parser.add_argument("--big", action="store_true", help="also 130,000 keys (minutes, ~2 GB)")
+    parser.add_argument("--kills", type=int, default=200)
+    args = parser.parse_args()
+    failed: list[str] = []
+    load = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        (work / "kills").mkdir()
+        counts, seconds = run_kill_campaign(work / "kills", args.kills)
+        for name in ("torn", "temps_left_after_open", "missed", "false_alarms"):
+            if counts[name]:
+                failed.append(f"{name}: {counts[name]}")
+        rows = []
+        for n in (10_000, 130_000) if args.big else (10_000,):
+            path = key_file(work, n)
+            size = path.stat().st_size / 1e6
+            runs = {"load": [], "json": []}
+            for _ in range(3 if n <= 10_000 else 1):          # interleaved: the same machine noise
+                for what in runs:
+                    got, *measured = child(path, what)
+                    assert got == n
+                    runs[what].append(measured)
+            (load_s, load_cpu, load_peak), (json_s, json_cpu, json_peak) = (
+                [min(column) for column in zip(*runs[what])] for what in ("load", "json"))
+            rows.append(f"| {n:,} | {size:.0f} MB | {load_s:.2f} s | {load_cpu:.2f} s | {load_peak:.0f} MB | "
+                        f"{json_s:.2f} s | {json_cpu:.2f} s | {json_peak:.0f} MB |")
+            if n == 10_000 and load_s > 1.0:
+                failed.append(f"10,000 keys load in {load_s:.2f} s (target <= 1 s)")
+            path.unlink()
+    body = [
+        f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: `python benchmarks/bench_kill.py --write"
+        f"{' --big' if args.big else ''}`.",
+        "",
+        f"Machine: {machine_info('numpy ' + np.__version__)}; load average "
+        f"{' / '.join(f'{x:.2f}' for x in load)} (1 / 5 / 15 min) at the start, "
+        f"{' / '.join(f'{x:.2f}' for x in os.getloadavg())} at the end.",
+        "",
+        f"Kills: a 10-key file (400 frames, 16 joints); {counts['kills']} writers forked from one process "
+        "that imported humocap, each editing a key and writing in a loop (in turn a `PoseSession` by its "
+        "autosave thread, one by `save()`, and a plain `KeyframeSet.save`), SIGKILLed after a random "
+        "0-60 ms; then a "
+        "second `PoseSession`, open on the file since before the writer started, edits and saves "
+        f"({seconds:.0f} s in all; `tests/test_kill.py` runs the same in CI).",
+        "",
+        "| count | value | target |",
+        "|---|---:|---:|",
+        f"| kills | {counts['kills']} | |",
+        f"| torn files (unparseable, or neither the old nor a new state) | {counts['torn']} | 0 |",
+        f"| temp/lock files present right after a kill (it landed inside a write) | "
+        f"{counts['temps_seen_after_kill']} | |",
+        f"| temp/lock files left after the next open | {counts['temps_left_after_open']} | 0 |",
+        f"| kills after the writer had changed the file | {counts['changed']} | |",
+        f"| second editor told of the change (detected / missed / false alarms) | {counts['detected']} / "
+        f"{counts['missed']} / {counts['false_alarms']} | all / 0 / 0 |",
+        "",
+        "Loading (every key with entered Euler angles), each in a fresh process: `KeyframeSet.load`, "
+        "and `json.load` of the same file alone (the floor: the standard library's parser builds "
+        "every float); wall and CPU seconds (best of 3 interleaved runs for 10,000 keys, one for "
+        "130,000), peak resident memory (VmHWM):",
+        "",
+        "| keys | file | `load` wall | CPU | peak RSS | `json.load` wall | CPU | peak RSS |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *rows,
+    ]
+    publish(SECTION, body, failed, args.write)
+
+
+if __name__ == "__main__":
+    main()
