@@ -46,6 +46,8 @@ from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from results import machine_info, publish  # noqa: E402
+
 import humocap  # noqa: E402
 from humocap import _quat, forward_kinematics  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
@@ -54,7 +56,6 @@ from humocap.fit.limits import anatomical_limits  # noqa: E402
 from humocap.io import bvh  # noqa: E402
 from humocap.retarget import retarget  # noqa: E402
 from humocap.rotations import euler_from_quat_per_joint  # noqa: E402
-from results import machine_info, publish  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 if not DATA.exists():
@@ -243,6 +244,7 @@ def drag_speed(rounds: int):
 def real_frames(quick: bool):
     """MediaPipe landmarks of the street clip (20 frames) and COCO ground truth, from the rest pose."""
     import json
+
     from humocap.fit.landmarks import targets_from_coco, targets_from_mediapipe
     sk = humocap.Skeleton.humanoid()
     data = json.loads((DATA / "video" / "openpose_examples_media_video_mediapipe.json").read_text())
@@ -302,7 +304,8 @@ def main() -> None:
     med = np.median(ours) * 1000
     body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3)", "",
              "| solver | median ms | p90 ms | RMS px |", "|---|---|---|---|",
-             f"| `fit_pose` (LM, analytic Jacobian) | {med:.1f} | {np.percentile(ours, 90) * 1000:.1f} | {r_ours.rms_px:.2f} |",
+             f"| `fit_pose` (LM, analytic Jacobian) | {med:.1f} | {np.percentile(ours, 90) * 1000:.1f} | "
+             f"{r_ours.rms_px:.2f} |",
              f"| scipy `least_squares` (trf, numeric Jacobian, {nfev} evaluations) | {np.median(theirs) * 1000:.1f} | "
              f"{np.percentile(theirs, 90) * 1000:.1f} | {rms_theirs:.2f} |", "",
              f"ratio scipy / ours: {np.median(theirs) / np.median(ours):.1f}×; target ≤ 20 ms median (goal 10 ms): "
@@ -323,7 +326,8 @@ def oracle_tables(rows, ranking, widened, failed):
            f"{sum(1 for r in rows if r[1] == 0 and r[2] == 'joints' and r[3] == 'true flips')} frames; "
            f"limits widened to admit the truth on {np.mean(widened) * 100:.0f} % of frames. "
            "Medians over frames; noise floor = the solver started at the truth.", "",
-           "| σ px | targets | start | RMS px | MPJPE mm | PA-MPJPE mm | floor RMS px | floor MPJPE mm | floor PA-MPJPE mm | PA / floor |",
+           "| σ px | targets | start | RMS px | MPJPE mm | PA-MPJPE mm | floor RMS px | floor MPJPE mm "
+           "| floor PA-MPJPE mm | PA / floor |",
            "|---|---|---|---|---|---|---|---|---|---|"]
     group = collections.defaultdict(list)
     for r in rows:

@@ -76,8 +76,8 @@ def test_the_kernel_fk_is_forward_kinematics(rng):
     q = _quat.from_rotvec(rng.normal(0, 1, (3, 3)))
     t = rng.normal(size=(3, 3))
     P, W, _ = m.fk(t, q, e)
-    rot = np.concatenate([q[:, None], np.stack([humocap.rotations.quat_from_euler_per_joint(e[b, 1:], SK.euler_orders[1:])
-                                                for b in range(3)])], axis=1)
+    local = np.stack([humocap.rotations.quat_from_euler_per_joint(e[b, 1:], SK.euler_orders[1:]) for b in range(3)])
+    rot = np.concatenate([q[:, None], local], axis=1)
     pos, tf = forward_kinematics(SK, t, rot)
     np.testing.assert_allclose(P, pos, atol=1e-12)
     np.testing.assert_allclose(m.points(P, W), SK.point_positions(tf), atol=1e-12)
@@ -168,8 +168,7 @@ def test_the_default_start_does_not_depend_on_the_person_facing_the_camera(headi
     # the body's heading: the lines through the hips and through the shoulders (the root,
     # pelvis and trunk rotations share it, so the root's own rotation is not the measure)
     for a, b in (("l_hip", "r_hip"), ("l_shoulder", "r_shoulder")):
-        line = lambda p: points(p)[SK.index(a)] - points(p)[SK.index(b)]   # noqa: E731
-        u, v = line(r.pose), line(truth)
+        u, v = (points(p)[SK.index(a)] - points(p)[SK.index(b)] for p in (r.pose, truth))
         assert np.degrees(np.arccos(np.clip(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v), -1, 1))) < 20
 
 
@@ -322,7 +321,8 @@ def test_the_fit_never_returns_a_non_unit_quaternion_or_nan(a, heading, seed):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(angles, min_size=6, max_size=6), st.sampled_from(["l_elbow", "r_elbow", "l_knee", "r_hip", "l_shoulder"]),
+@given(st.lists(angles, min_size=6, max_size=6),
+       st.sampled_from(["l_elbow", "r_elbow", "l_knee", "r_hip", "l_shoulder"]),
        st.floats(0, 2 * np.pi), st.floats(2.5, 6.0))
 def test_a_flip_never_changes_the_projection_of_the_joints(a, limb, yaw, dist):
     e = np.zeros((len(SK), 3))

@@ -64,7 +64,7 @@ class State:
     e: np.ndarray              # (B, J, 3)
     reason: str = ""           # why a flipped state is not exact (humocap.fit.depth)
 
-    def take(self, mask: np.ndarray, other: "State") -> "State":
+    def take(self, mask: np.ndarray, other: State) -> State:
         m = mask[:, None]
         return State(np.where(m, other.t, self.t), np.where(m, other.q, self.q),
                      np.where(m[:, :, None], other.e, self.e))

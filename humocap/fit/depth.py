@@ -20,18 +20,19 @@ lower segment cannot reach its ray any more the flip is marked ``exact=False``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import _quat
-from ..errors import HumocapError
+from ..errors import GimbalLockWarning, HumocapError
 from ..motion import Pose
 from ..rotations import continuous_euler, quat_from_matrix
+from . import _setup
 from ._lm import State, evaluate, solve
 from ._model import Model
-from . import _setup
 
 __all__ = ["DepthAlternative", "limbs", "branch", "flip", "depth_alternatives",
            "flip_state", "branches_of_state", "choose_flips", "chains", "score_terms",
@@ -236,7 +237,9 @@ def _state_from_world(model: Model, st: State, b: int, P: np.ndarray, W: np.ndar
         start_q = _quat.from_euler(e[j], orders[j])
         if _quat.angle(start_q, q_local[j - 1]) < 1e-12:
             continue
-        e[j] = continuous_euler(np.stack([start_q, q_local[j - 1]]), orders[j], start=e[j])[1]
+        with warnings.catch_warnings():     # at gimbal lock the split nearest the old angles is kept
+            warnings.simplefilter("ignore", GimbalLockWarning)
+            e[j] = continuous_euler(np.stack([start_q, q_local[j - 1]]), orders[j], start=e[j])[1]
     return State(st.t[b:b + 1].copy(), st.q[b:b + 1].copy(), e[None])
 
 

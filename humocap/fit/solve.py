@@ -32,11 +32,10 @@ from ..camera import Camera
 from ..errors import HumocapError
 from ..motion import Pose
 from ..skeleton import Skeleton
+from . import _setup
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model
-from . import _setup
-from .depth import branches_of_state, choose_flips, depth_alternatives, limbs, \
-    neighbour_directions
+from .depth import branches_of_state, choose_flips, depth_alternatives, limbs, neighbour_directions
 
 __all__ = ["PoseFit", "fit_pose", "TORSO", "START_HEADINGS_DEG"]
 
