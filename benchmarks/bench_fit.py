@@ -298,8 +298,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20, help="oracle frames per clip (--quick: 3)")
     args = ap.parse_args()
     failed: list[str] = []
-    body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}",
-            f"; load average {open('/proc/loadavg').read().split()[0]}", ""]
+    load = open("/proc/loadavg").read().split()[0]
+    body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}; "
+            f"load average {load} at the start (a shared machine: timings scale with it)", ""]
     ours, theirs, r_ours, rms_theirs, nfev = drag_speed(8 if args.quick else 40)
     med = np.median(ours) * 1000
     body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3)", "",
