@@ -223,14 +223,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["doctor"]:                 # its own options (--versions, --json) and --help
-        from .doctor import main as doctor_main
-        return doctor_main(argv[1:])
-    args = build_parser().parse_args(argv)
     try:
+        if argv[:1] == ["doctor"]:             # its own options (--versions, --json) and --help
+            from .doctor import main as doctor_main
+            return doctor_main(argv[1:])
+        args = build_parser().parse_args(argv)
         if args.command == "study":            # it records its own command line in its report
             return args.func(args, argv[1:])
         return args.func(args)
+    except BrokenPipeError:  # e.g. `humocap check ... | head` (an OSError: caught before those)
+        try:                                   # no "Exception ignored" at exit from the closed pipe
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):          # a stdout without a file descriptor
+            pass
+        return 0
     except HumocapError as exc:
         print(f"humocap: error: {exc}", file=sys.stderr)
         return 2
@@ -238,9 +244,6 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"humocap: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # e.g. `humocap check ... | head`
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

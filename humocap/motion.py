@@ -7,6 +7,7 @@ angles in radians in the API, in the joint's own order (``Skeleton.euler_orders`
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -99,9 +100,9 @@ class Pose:
             if e.shape != q.shape[:-1] + (3,):
                 raise HumocapError(f"euler: expected shape {q.shape[:-1] + (3,)}, got {e.shape}")
             object.__setattr__(self, "euler", _frozen(e))
+        if self.euler_orders is not None and self.euler is None:
+            object.__setattr__(self, "euler_orders", None)     # no angles: nothing they are in
         if self.euler_orders is not None:
-            if self.euler is None:
-                raise HumocapError("euler_orders: given without euler angles")
             orders = tuple(self.euler_orders)
             if len(orders) != len(q):
                 raise HumocapError(f"euler_orders: expected {len(q)} orders (one per joint), got {len(orders)}")
@@ -213,6 +214,17 @@ class Pose:
                 and np.array_equal(self.rotations, other.rotations) and same_euler)
 
     __hash__ = None  # type: ignore[assignment]
+
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled (e.g. from a worker process): read-only arrays again, as constructed."""
+        for key, value in state.items():
+            object.__setattr__(self, key, _frozen(value) if isinstance(value, np.ndarray) else value)
+
+    def __copy__(self) -> Pose:
+        return self                                              # immutable
+
+    def __deepcopy__(self, memo: dict) -> Pose:
+        return self
 
 
 #: Largest angle (radians) by which a pose's Euler angles may miss its quaternion.
@@ -390,6 +402,8 @@ class KeyframeSet:
                 or not np.isfinite(self.fps) or self.fps <= 0:
             raise HumocapError(f"fps: expected a positive frame rate, got {self.fps!r}")
         self.fps = float(self.fps)
+        # a set of its own (dataclasses.replace passes the old dict), checked against n_frames
+        self._keys = {self.check_frame(f, "keys.frame"): self._accept(p) for f, p in dict(self._keys).items()}
 
     def __setattr__(self, name: str, value: object) -> None:
         if name == "n_frames":
@@ -398,7 +412,7 @@ class KeyframeSet:
 
     def _check_n_frames(self, n: object) -> int:
         if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
-            if not (isinstance(n, float) and n.is_integer() and n >= 1):
+            if not (isinstance(n, (float, np.floating)) and float(n).is_integer() and n >= 1):
                 raise HumocapError(f"n_frames: expected a positive whole number, got {n!r}")
         limit = frame_limit(len(self.skeleton))
         if n > limit:
@@ -439,6 +453,11 @@ class KeyframeSet:
         orders = tuple(self.skeleton.euler_orders)
         if pose.euler is None or pose.euler_orders == orders:
             return pose
+        if pose.euler_orders is not None:
+            raise HumocapError(
+                f"{name}: its Euler angles are in the orders {', '.join(dict.fromkeys(pose.euler_orders))}, "
+                f"not this skeleton's ({', '.join(dict.fromkeys(orders))}); make the pose with this skeleton "
+                "(Pose.from_euler) or convert its angles (rotations.euler_from_quat_per_joint)")
         off = _euler_mismatch(orders, pose.euler, pose.rotations)
         if off is not None:
             raise HumocapError(
@@ -462,17 +481,26 @@ class KeyframeSet:
         """The keys (and camera) now: an immutable value for undo, cheap to take (poses are
         immutable and shared, not copied).  :meth:`restore` brings it back."""
         return KeySnapshot(tuple(sorted(self._keys.items(), key=lambda kv: kv[0])), self.n_frames,
-                           None if self.camera is None else dict(self.camera))
+                           None if self.camera is None else copy.deepcopy(self.camera))
 
     def restore(self, snapshot: KeySnapshot) -> None:
         """Make the keys (and camera) those of ``snapshot`` (from :meth:`snapshot`)."""
         if not isinstance(snapshot, KeySnapshot):
             raise HumocapError(f"snapshot: expected a KeySnapshot from KeyframeSet.snapshot(), "
                                f"got {type(snapshot).__name__}")
+        n = len(self.skeleton)
+        bad = [f for f, p in snapshot.keys if p.rotations.shape[0] != n]
+        if bad:
+            raise HumocapError(f"snapshot: its poses at frames {bad[:5]} have another number of joints than "
+                               f"this skeleton's {n}; it is not a snapshot of this KeyframeSet")
+        past = [f for f, _ in snapshot.keys if not 0 <= f < snapshot.n_frames]
+        if past or snapshot.n_frames > frame_limit(n):
+            raise HumocapError(f"snapshot: n_frames {snapshot.n_frames} does not hold its keys {past[:5]} "
+                               "or is over the limit")
         self._keys = {}
         self.n_frames = snapshot.n_frames
         self._keys = dict(snapshot.keys)
-        self.camera = None if snapshot.camera is None else dict(snapshot.camera)
+        self.camera = None if snapshot.camera is None else copy.deepcopy(snapshot.camera)
 
     @classmethod
     def from_motion(cls, motion: Motion, key_frames: npt.ArrayLike, **fields) -> KeyframeSet:
@@ -481,6 +509,10 @@ class KeyframeSet:
         (``video=``, ``camera=``, ``notes=``...)."""
         if not isinstance(motion, Motion):
             raise HumocapError(f"motion: expected a humocap.Motion, got {type(motion).__name__}")
+        motion.check_uniform("KeyframeSet.from_motion")
+        if motion.offsets is not None and np.any(motion.offsets[:, 1:] != motion.skeleton.offsets[1:]):
+            raise HumocapError("motion: some joints translate (motion.offsets), which key frames cannot hold; "
+                               "retarget it onto the humanoid first")
         frames = np.asarray(key_frames)
         if frames.ndim != 1 or not len(frames) or not np.issubdtype(frames.dtype, np.integer):
             raise HumocapError(f"key_frames: expected a non-empty 1-D array of frame indices, got {key_frames!r}")
@@ -586,6 +618,9 @@ class KeyframeSet:
         names = self.skeleton.joint_names
         kt, _, quats, euler = self._stacked()
         frames = [int(f) for f in kt]
+        if video_frames is not None and (isinstance(video_frames, (bool, np.bool_))
+                                         or not isinstance(video_frames, (int, np.integer)) or video_frames < 1):
+            raise HumocapError(f"video_frames: expected a positive whole number of frames, got {video_frames!r}")
         last = self.n_frames if video_frames is None else min(self.n_frames, int(video_frames))
         for f in frames:
             if f >= last:

@@ -584,11 +584,18 @@ def _levels(parents: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
 _SCRATCH = threading.local()
 
 
+#: Largest per-thread work array kept between calls (float64 elements: 4 MiB); a larger
+#: call allocates its own, so one long motion does not pin its memory in every thread.
+_SCRATCH_KEEP = 1 << 19
+
+
 def _scratch(shape: tuple[int, ...]) -> np.ndarray:
     """A per-thread work array, reused between calls (fresh memory costs page faults that,
     on a busy machine, take longer than the arithmetic).  Never returned to a caller."""
-    buf = getattr(_SCRATCH, "buf", None)
     size = int(np.prod(shape))
+    if size > _SCRATCH_KEEP:
+        return np.empty(shape)
+    buf = getattr(_SCRATCH, "buf", None)
     if buf is None or buf.size < size:
         buf = _SCRATCH.buf = np.empty(max(size, 1))
     return buf[:size].reshape(shape)

@@ -210,3 +210,14 @@ def test_export_of_a_bvh_clip_writes_every_format(tmp_path, shared_data, capsys)
     assert (tmp_path / "walk.glb").read_bytes()[:4] == b"glTF"
     _, back = bvh.load(tmp_path / "walk.bvh")
     np.testing.assert_allclose(back.joint_positions(), motion.joint_positions(), atol=1e-4)
+
+
+def test_a_closed_pipe_ends_the_command_quietly(monkeypatch, capsys):
+    # `humocap check K | head`: a BrokenPipeError (an OSError) is not an error to report
+    import humocap.cli as cli
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+    monkeypatch.setattr(cli, "cmd_check", closed)
+    assert cli.main(["check", "anything.humocap.json"]) == 0
+    assert "error" not in capsys.readouterr().err

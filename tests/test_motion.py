@@ -80,7 +80,7 @@ def test_inconsistent_euler_and_quaternion_are_refused(sk):
     # angles agree in the Euler orders of a skeleton: not in those of another one
     other = dataclasses.replace(sk, euler_orders=("ZYX",) * len(sk))
     for pose in (good, good.with_joint(sk, "l_elbow", [0.2, 0, 0]), good.with_root_position([0, 1, 0])):
-        with pytest.raises(HumocapError, match="another rotation"):
+        with pytest.raises(HumocapError, match="not this skeleton.s"):
             KeyframeSet(other, 30, 10).set(0, pose)
 
 
@@ -257,8 +257,7 @@ def test_pose_says_which_euler_orders_its_angles_are_in(sk):
     # the constructor checks angles given with their orders, once
     with pytest.raises(HumocapError, match="another rotation"):
         Pose(p.root_position, p.rotations, p.euler + 0.1, sk.euler_orders)
-    with pytest.raises(HumocapError, match="euler_orders"):
-        Pose(p.root_position, p.rotations, None, sk.euler_orders)
+    assert Pose(p.root_position, p.rotations, None, sk.euler_orders).euler_orders is None   # no angles
     # a key set from an unverified pose is checked and kept as a verified copy
     ks = KeyframeSet(sk, 25, 10)
     ks.set(0, Pose(p.root_position, p.rotations, p.euler))
@@ -295,3 +294,35 @@ def test_turn_between_adjacent_keys_does_not_suggest_an_impossible_frame(sk):
     over = [w for w in ks.check() if w.kind == "over_half_turn"]
     assert over and over[0].suggested_frame is None
     assert "at frame" not in over[0].message and "adjacent" in over[0].message
+
+
+def test_replace_and_pickle_keep_the_guarantees(sk):
+    import copy
+    import pickle
+    ks = KeyframeSet(sk, 25, 100)
+    ks.set(10, euler_pose(sk))
+    ks.set(90, euler_pose(sk, l_knee=[30, 0, 0]))
+    with pytest.raises(HumocapError, match="outside the video"):
+        dataclasses.replace(ks, n_frames=50)                     # replace cannot orphan keys
+    other = dataclasses.replace(ks, notes="copy")
+    other.remove(10)
+    assert ks.frames == [10, 90]                                 # and does not share the keys
+    p = ks[90]
+    back = pickle.loads(pickle.dumps(p))                         # e.g. from a worker process
+    assert back == p and back.euler_orders == p.euler_orders
+    with pytest.raises(ValueError):
+        back.euler[0, 0] = 1.0                                   # still read-only
+    assert copy.deepcopy(p) is p
+    assert dataclasses.replace(p, euler=None).euler_orders is None
+    zyx = Pose(p.root_position, p.rotations, np.zeros((len(sk), 3)), None)
+    with pytest.raises(HumocapError, match="video_frames"):
+        ks.check(video_frames=0)
+    del zyx
+
+
+def test_from_motion_refuses_a_motion_sampled_at_chosen_frames(sk):
+    ks = KeyframeSet(sk, 25, 100)
+    ks.set(0, euler_pose(sk))
+    sampled = ks.interpolate("slerp", frames=[0, 50, 99])
+    with pytest.raises(HumocapError, match="sampled at chosen frames"):
+        KeyframeSet.from_motion(sampled, [0, 1, 2])

@@ -290,6 +290,9 @@ def test_a_shorter_video_keeps_every_key_and_says_which_lie_past_its_end(clip, t
         ed.go_to(10)
         ed.session.set_joint("l_knee", np.radians([20.0, 0, 0]))  # an edit: autosaved
         ed.session.flush()
+        out = ed.export_video(tmp_path / "over.mp4", view="skeleton", progress=False)   # one pose a frame
+        with VideoSource(out) as v:
+            assert len(v) == len(ed.video) == 40
     finally:
         ed.close()
     back = KeyframeSet.load(path)                                 # the file still opens...

@@ -352,7 +352,12 @@ class PoseEditor:
                        "merged: no frame had different poses on both sides")
 
     def _save_mine_as(self) -> None:
-        target = self.keys_path.with_name(self.keys_path.name.replace(".humocap.json", "") + ".mine.humocap.json")
+        stem = self.keys_path.name.replace(".humocap.json", "")
+        target = self.keys_path.with_name(f"{stem}.mine.humocap.json")
+        n = 2
+        while target.exists():                 # a second conflict: a new copy, never a refusal
+            target = self.keys_path.with_name(f"{stem}.mine-{n}.humocap.json")
+            n += 1
         self.session.save_as(target)
         self.keys_path = self.session.path
         self.notice = f"your keys are in {target.name}; the other editor's stay in the original file"
@@ -762,7 +767,10 @@ class PoseEditor:
                 bar = self._progress_bar(total, f"export {Path(path).name}")
             bar.value = done
 
-        out = export_overlay(self.video, self.session.motion(method), camera, path, view=view,
+        motion = self.session.motion(method)
+        if len(motion) != len(self.video):    # keys past a shorter video's end: one pose a frame
+            motion = self.keys.interpolate(method or self.session.method, frames=np.arange(len(self.video)))
+        out = export_overlay(self.video, motion, camera, path, view=view,
                              opacity=self.opacity.value if opacity is None else opacity, codec=codec,
                              progress=report if progress else None)
         if bar is not None:
