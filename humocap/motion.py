@@ -102,7 +102,7 @@ class Pose:
             object.__setattr__(self, "euler", _frozen(e))
         if self.euler_orders is not None and self.euler is None:
             object.__setattr__(self, "euler_orders", None)     # no angles: nothing they are in
-        if self.euler_orders is not None:
+        if self.euler_orders is not None and self.euler is not None:
             orders = tuple(self.euler_orders)
             if len(orders) != len(q):
                 raise HumocapError(f"euler_orders: expected {len(q)} orders (one per joint), got {len(orders)}")
@@ -110,8 +110,8 @@ class Pose:
             off = _euler_mismatch(orders, self.euler, q)
             if off is not None:
                 raise HumocapError(
-                    f"euler: the angles of joint {off[0]} describe another rotation than its "
-                    f"quaternion ({off[1]:.3g}° apart)")
+                    f"euler: the angles of joint {off[0]} (order {orders[off[0]]}) describe another "
+                    f"rotation than its quaternion ({off[1]:.3g}° apart)")
 
     @classmethod
     def _checked(cls, root: np.ndarray, q: np.ndarray, euler: np.ndarray | None,
