@@ -313,7 +313,3 @@ def path_length(quats: npt.ArrayLike) -> np.ndarray:
     nlerp, longer for Euler and axis-angle lerp when the keys differ about several axes.
     """
     return np.sum(angular_speed(quats, 1.0), axis=0)
-
-
-# TEMPORARY (removed when the modules being split are swept): old private names
-_shortest, _slerp = _quat.shortest, _quat.slerp

@@ -414,8 +414,3 @@ def make_continuous(q: npt.ArrayLike, axis: int = 0) -> np.ndarray:
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
     out = np.concatenate([q[:1], q[1:] * flips[..., None]], axis=0)
     return np.moveaxis(out, 0, ax)
-
-
-# TEMPORARY (removed when the modules being split are swept): old private names
-_angle, _conjugate, _multiply, _rotvec, _apply, _from_euler = (
-    _quat.angle, _quat.conjugate, _quat.multiply, _quat.rotvec, _quat.apply, _quat.from_euler)
