@@ -244,7 +244,7 @@ def encode_jpeg(frame_rgb: npt.ArrayLike, quality: int = 90, *, bgr: bool = Fals
 def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camera: Camera,
                    path: str | os.PathLike, *, view: str = "skeleton", opacity: float = 1.0,
                    codec: str | None = None,
-                   progress: Callable[[int, int], object] | None = None) -> Path:
+                   progress: Callable[[int, int], object] | None = None, scene: Any = None) -> Path:
     """Write a motion drawn over every frame of a video as a new video file.
 
     Decoding (a thread ahead), drawing (here) and encoding (a thread behind) overlap;
@@ -276,6 +276,9 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
     progress : callable, optional
         ``progress(done, total)`` in frames: once with ``done = 0`` when the work starts
         (every argument has been checked by then), after every 10th frame and after the last.
+    scene : humocap.render.HumanoidScene, optional
+        For the mesh view: a scene of this skeleton to draw with, on this thread (e.g. the
+        editor's, from its render thread), left open; by default one is made and closed.
 
     Returns
     -------
@@ -311,9 +314,10 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
     out = Path(path)
     check_output(out, codec, size=camera.size)   # codec, suffix, size: before the work
     scene_class = None
-    if view == "mesh":
+    if view == "mesh" and scene is None:
         from .render import HumanoidScene  # PyVista: only for the shaded model
         scene_class = HumanoidScene
+    given = scene if view == "mesh" else None
     with contextlib.ExitStack() as stack:
         source = video if isinstance(video, VideoSource) else stack.enter_context(VideoSource(video, cache_mb=0))
         if out.resolve() == Path(source.path).resolve():
@@ -328,7 +332,7 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
         def frames():     # iterated by write_video on this thread, once its own checks have passed
             if progress is not None:
                 progress(0, total)
-            scene = None if scene_class is None else scene_class(skeleton, camera)
+            scene = given if given is not None else (None if scene_class is None else scene_class(skeleton, camera))
             try:
                 with contextlib.closing(source.frames(size=camera.size, bgr=True)) as stream:
                     for f, image in enumerate(stream):
@@ -337,7 +341,7 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
                         if progress is not None and (f % _PROGRESS_EVERY == _PROGRESS_EVERY - 1 or f == total - 1):
                             progress(f + 1, total)
             finally:
-                if scene is not None:
+                if scene is not None and scene is not given:
                     scene.close()
 
         with contextlib.closing(frames()) as overlay:   # on an error too: stop the decoder, free the scene

@@ -770,9 +770,13 @@ class PoseEditor:
         motion = self.session.motion(method)
         if len(motion) != len(self.video):    # keys past a shorter video's end: one pose a frame
             motion = self.keys.interpolate(method or self.session.method, frames=np.arange(len(self.video)))
-        out = export_overlay(self.video, motion, camera, path, view=view,
-                             opacity=self.opacity.value if opacity is None else opacity, codec=codec,
-                             progress=report if progress else None)
+        def export(scene=None):
+            return export_overlay(self.video, motion, camera, path, view=view,
+                                  opacity=self.opacity.value if opacity is None else opacity, codec=codec,
+                                  progress=report if progress else None, scene=scene)
+        # the mesh view draws with the editor's own scene, on its render thread (no second scene
+        # to build); the stick figure needs none
+        out = self._worker.run(export) if view == "mesh" else export()
         if bar is not None:
             bar.bar_style = "success"
         return out
