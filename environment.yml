@@ -9,6 +9,7 @@ dependencies:
   - python>=3.11
   - numpy>=1.24,<3
   - scipy>=1.11,<2
+  - orjson>=3.10,<4
   - matplotlib>=3.7,<4
   - ipywidgets>=8.1,<9
   - jupyterlab>=4.2,<5

@@ -59,6 +59,11 @@ from typing import Any, NamedTuple, NoReturn, cast
 
 import numpy as np
 
+try:                                        # a fast JSON parser (a dependency; json if it is missing)
+    import orjson
+except ImportError:  # pragma: no cover - orjson is installed with humocap
+    orjson = None  # type: ignore[assignment]
+
 from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose, frame_limit
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
@@ -597,7 +602,52 @@ def _stream(text: str, r: _Reader) -> tuple[dict, _Keys] | None:
         return None
 
 
+_KEY_GAP = re.compile(r"\}[ \t\n\r]*,[ \t\n\r]*(?=\{)")   # between two key objects, if at the keys' level
+_CHUNK_CHARS = 1 << 20        # text parsed by orjson at a time (about 350 keys of 16 joints)
+
+
+def _fast_keys(text: str, i: int, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int] | None:
+    """The keys array that opens at ``text[i]``, parsed by orjson a megabyte at a time.
+
+    For humocap's layout, where the keys are the document's last field; None for anything
+    else, or anything orjson refuses, and the standard library's scanner takes over (it
+    reports errors with their line).  Each piece is cut after a ``}`` that a ``,`` and a
+    ``{`` follow and parsed as a list of its own: a cut inside a string or inside a key
+    leaves an unbalanced piece, which no JSON parser accepts, so a piece that parses holds
+    whole keys.  orjson builds the same floats (shortest round trip) as ``json``; the one
+    difference, whole numbers beyond 64 bits read as floats, is then refused by the
+    checks of the fields that hold them (a frame must be an int, a value ≤ MAX_VALUE).
+    """
+    if orjson is None:
+        return None
+    end = len(text.rstrip()) - 1                       # the document's closing "}"
+    if end <= i or text[end] != "}":
+        return None
+    close = end - 1                                    # the keys' closing "]" before it
+    while close > i and text[close] in " \t\n\r":
+        close -= 1
+    if close <= i or text[close] != "]":
+        return None
+    parts: list[_Keys] = []
+    start, done = i + 1, 0
+    while start < close:
+        cut = _KEY_GAP.search(text, min(start + _CHUNK_CHARS, close), close) if close - start > _CHUNK_CHARS else None
+        stop = close if cut is None else cut.start() + 1
+        try:
+            chunk = orjson.loads("[" + text[start:stop] + "]")
+        except orjson.JSONDecodeError:
+            return None
+        if chunk:
+            parts.append(_key_arrays(r, chunk, names, done))
+            done += len(chunk)
+        start = close if cut is None else cut.end()
+    return _joined(parts, len(names)), close + 1
+
+
 def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int]:
+    fast = _fast_keys(text, i, r, names)
+    if fast is not None:
+        return fast
     ws = _ws
     parts, chunk, done = [], [], 0
     i = ws(text, i + 1).end()
