@@ -176,18 +176,36 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
         colors = np.tile(colors, (len(pts), 1))
     if colors.shape != (len(pts), 3):
         raise HumocapError(f"color: expected an RGB triple or ({len(pts)}, 3), got shape {colors.shape}")
-    shift = 4                                    # sub-pixel coordinates: 1/16 px
-    ok = np.all(np.isfinite(pts), axis=1)
-    fixed = np.round(np.clip(np.where(ok[:, None], pts, 0), -1e5, 1e5) * (1 << shift)).astype(np.int64)
-    p = [tuple(map(int, xy)) for xy in fixed]
-    c = [tuple(map(float, rgb)) for rgb in colors]
-    for j, pj in enumerate(par.tolist()):
-        if pj >= 0 and ok[j] and ok[pj]:
-            cv2.line(out, p[pj], p[j], c[j], int(thickness), cv2.LINE_AA, shift)
-    if joint_radius > 0:
-        for j in np.flatnonzero(ok):
-            cv2.circle(out, p[j], int(joint_radius) << shift, c[j], -1, cv2.LINE_AA, shift)
+    _StickFigure(par, colors, thickness, joint_radius).draw(out, pts)
     return out
+
+
+class _StickFigure:
+    """The drawing of :func:`draw_skeleton`, its arguments checked and converted once (an
+    export draws thousands of frames with the same bones and colours), drawn in place."""
+
+    SHIFT = 4                                    # sub-pixel coordinates: 1/16 px
+
+    def __init__(self, parents: np.ndarray, colors: np.ndarray, thickness: int, joint_radius: int):
+        par = parents.tolist()
+        self.bones = [(pj, j) for j, pj in enumerate(par) if pj >= 0]
+        self.colors = [tuple(map(float, rgb)) for rgb in colors]
+        self.thickness, self.radius = int(thickness), int(joint_radius) << self.SHIFT
+
+    def draw(self, image: np.ndarray, points: np.ndarray) -> None:
+        """Draw on ``image`` (changed) the figure of ``points`` (J, 2); NaN rows left out."""
+        shift, c = self.SHIFT, self.colors
+        ok = np.isfinite(points).all(axis=1)
+        fixed = np.round(np.clip(np.where(ok[:, None], points, 0), -1e5, 1e5) * (1 << shift)).astype(np.int64)
+        p = list(map(tuple, fixed.tolist()))
+        okl = ok.tolist()
+        for pj, j in self.bones:
+            if okl[j] and okl[pj]:
+                cv2.line(image, p[pj], p[j], c[j], self.thickness, cv2.LINE_AA, shift)
+        if self.radius > 0:
+            for j, good in enumerate(okl):
+                if good:
+                    cv2.circle(image, p[j], self.radius, c[j], -1, cv2.LINE_AA, shift)
 
 
 def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, positions: np.ndarray,
@@ -328,6 +346,11 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
                                f"got {motion.n_frames}")
         skeleton = motion.skeleton
         positions, transforms = motion.forward_kinematics()
+        figure = points = None
+        if view == "skeleton":          # the stick figure of draw_pose, its set-up done once
+            figure = _StickFigure(np.asarray(skeleton.parents), np.tile(np.array(SKELETON_COLOR[::-1], float),
+                                                                           (len(skeleton), 1)), 2, 3)
+            points = camera.project(positions.reshape(-1, 3)).reshape(total, len(skeleton), 2)
 
         def frames():     # iterated by write_video on this thread, once its own checks have passed
             if progress is not None:
@@ -336,8 +359,14 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
             try:
                 with contextlib.closing(source.frames(size=camera.size, bgr=True)) as stream:
                     for f, image in enumerate(stream):
-                        yield draw_pose(image, view, camera, skeleton, positions[f], transforms[f],
-                                        scene=scene, opacity=alpha, bgr=True)
+                        if figure is not None:      # in place: each decoded frame is a new array
+                            if not image.flags.writeable:
+                                image = image.copy()
+                            figure.draw(image, points[f])
+                            yield image
+                        else:
+                            yield draw_pose(image, view, camera, skeleton, positions[f], transforms[f],
+                                            scene=scene, opacity=alpha, bgr=True)
                         if progress is not None and (f % _PROGRESS_EVERY == _PROGRESS_EVERY - 1 or f == total - 1):
                             progress(f + 1, total)
             finally:
