@@ -8,8 +8,8 @@
 * **loading**: ``KeyframeSet.load`` of 10,000 keys (and with ``--big`` 130,000) of the
   16-joint humanoid, every key with entered Euler angles (the editor's keys), best of 3
   interleaved runs (1 for ``--big``), each in a fresh process: wall and CPU time and peak
-  resident memory (VmHWM), beside the same for ``json.load`` of the file alone (the floor
-  of the standard library's parser).
+  resident memory (VmHWM), beside the same for ``json.load`` of the file alone (the
+  standard library's parser, for scale: ``load`` parses humocap's layout with orjson).
 
 Targets: no torn file, no temp file after an open, the second editor told every time; 10,000
 keys load in <= 1 s.  ``--write`` replaces this script's section of ``RESULTS.md``::
@@ -151,8 +151,8 @@ def main() -> None:
         f"{counts['missed']} / {counts['false_alarms']} | all / 0 / 0 |",
         "",
         "Loading (every key with entered Euler angles), each in a fresh process: `KeyframeSet.load`, "
-        "and `json.load` of the same file alone (the floor: the standard library's parser builds "
-        "every float); wall and CPU seconds (best of 3 interleaved runs for 10,000 keys, one for "
+        "and `json.load` of the same file alone (the standard library's parser, for scale: `load` reads "
+        "humocap's layout with orjson, a megabyte at a time); wall and CPU seconds (best of 3 interleaved runs for 10,000 keys, one for "
         "130,000), peak resident memory (VmHWM):",
         "",
         "| keys | file | `load` wall | CPU | peak RSS | `json.load` wall | CPU | peak RSS |",
