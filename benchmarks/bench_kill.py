@@ -152,7 +152,8 @@ def main() -> None:
         "",
         "Loading (every key with entered Euler angles), each in a fresh process: `KeyframeSet.load`, "
         "and `json.load` of the same file alone (the standard library's parser, for scale: `load` reads "
-        "humocap's layout with orjson, a megabyte at a time); wall and CPU seconds (best of 3 interleaved runs for 10,000 keys, one for "
+        "humocap's layout with orjson, a megabyte at a time); wall and CPU seconds (best of 3 interleaved "
+        "runs for 10,000 keys, one for "
         "130,000), peak resident memory (VmHWM):",
         "",
         "| keys | file | `load` wall | CPU | peak RSS | `json.load` wall | CPU | peak RSS |",

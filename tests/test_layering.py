@@ -10,7 +10,7 @@ The rules (docs/architecture.md explains them):
   view3d, widgets), not even inside a function.
 * Each heavy dependency has one home: OpenCV only in the media layer (video, overlay, flow),
   PyAV only in video, PyVista/VTK only in render (and its render thread), trame and
-  anywidget only in view3d, ipywidgets only in widgets, matplotlib only in plots.
+  anywidget only in view3d and widgets, ipywidgets only in widgets, matplotlib only in plots.
 * Module-level imports between humocap's modules form no cycle.  A lazy import that goes
   back up a layer is allowed only where listed below, with its reason.
 """
@@ -41,7 +41,7 @@ HOMES = {
     "trame_vtk": ("humocap.view3d",),
     "trame_pyvista": ("humocap.view3d",),
     "trame_server": ("humocap.view3d",),
-    "anywidget": ("humocap.view3d",),
+    "anywidget": ("humocap.view3d", "humocap.widgets"),
     "traitlets": ("humocap.view3d", "humocap.widgets"),
     "ipywidgets": ("humocap.widgets",),
     "matplotlib": ("humocap.plots",),
