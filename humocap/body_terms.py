@@ -255,8 +255,9 @@ def axis_term(joint: str, axis: str, order: str = "XYZ") -> AxisTerm:
     >>> t = axis_term("l_elbow", "x")
     >>> t.label
     'Left elbow · bend −'
-    >>> t.tooltip
-    'l_elbow · Euler angle x of XYZ (intrinsic), degrees. Negative: the forearm folds forward: the wrist comes forward and up.'
+    >>> print(t.tooltip)
+    l_elbow · Euler angle x of XYZ (intrinsic), degrees. Negative: the forearm folds forward:
+    the wrist comes forward and up.
     >>> axis_term("HumanoidRoot", "y", "YXZ").label
     'Body · turn (left +)'
     >>> axis_term("r_shoulder", "z").label

@@ -490,7 +490,8 @@ class Placement:
         """
         h, d, y = _number(height, "height"), _number(distance, "distance"), _number(target_height, "target_height")
         if d <= 0:
-            raise HumocapError(f"distance: expected a horizontal distance > 0 metres from the subject, got {distance!r}")
+            raise HumocapError(f"distance: expected a horizontal distance > 0 metres from the subject, "
+                               f"got {distance!r}")
         return cls(h, d, math.atan2(h - y, d), heading)
 
     def camera_axes(self) -> np.ndarray:

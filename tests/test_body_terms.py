@@ -218,7 +218,7 @@ def test_translation_labels_say_where_the_camera_sees_the_body_move():
         pts = points_of(rest)
         uv = cam.project(pts)
 
-        def moved(key, amount=0.1):
+        def moved(key, amount=0.1, cam=cam, pts=pts):
             t = TERMS[key]
             _, action, sign = parse(t.label)
             d = np.zeros(3)
