@@ -179,18 +179,27 @@ def joint_label(joint: str) -> str:
     return "Right" + part[4:] if mirrored else part
 
 
-def segment_label(joint: str) -> str:
+def segment_label(joint: str, *, both: bool = False) -> str:
     """The body segment a joint moves, in words (what a size control resizes):
     ``"Left forearm"`` for ``l_elbow``; unknown joints keep their name, the root has none.
 
+    With ``both=True`` a left or right segment is named for the pair, as a symmetric size
+    control resizes both: ``"Forearm (both)"``.
+
     >>> segment_label("l_elbow"), segment_label("r_knee"), segment_label("sacroiliac")
     ('Left forearm', 'Right shin', 'Pelvis (hip width)')
+    >>> segment_label("r_elbow", both=True)
+    'Forearm (both)'
     """
     base, mirrored = _left_name(_joint_name(joint))
     if base not in _TABLE:
         return joint
     seg = _TABLE[base][1]
-    return "Right" + seg[4:] if mirrored and seg.startswith("Left") else seg
+    if not seg.startswith("Left"):
+        return seg
+    if both:
+        return seg[5].upper() + seg[6:] + " (both)"
+    return "Right" + seg[4:] if mirrored else seg
 
 
 def _joint_name(joint: object) -> str:
