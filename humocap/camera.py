@@ -455,8 +455,10 @@ class Placement:
     --------
     >>> cam = Camera.default(640, 360)
     >>> p = Placement.from_camera(cam, subject=[0.0, 0.0, 0.0])
-    >>> round(p.height, 3), round(p.distance, 3), round(math.degrees(p.tilt), 2), p.heading, p.pan, p.roll
-    (1.1, 3.368, 3.82, 0.0, 0.0, 0.0)
+    >>> round(p.height, 3), round(p.distance, 3), round(math.degrees(p.tilt), 2)
+    (1.1, 3.368, 3.82)
+    >>> [round(math.degrees(a), 9) + 0.0 for a in (p.heading, p.pan, p.roll)]
+    [0.0, 0.0, 0.0]
     >>> again = p.camera(cam, subject=[0.0, 0.0, 0.0])
     >>> bool(np.allclose(again.rotation, cam.rotation) and np.allclose(again.translation, cam.translation))
     True
