@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._validation import check_frame
+from .body_terms import side_rgb
 from .camera import Camera
 from .errors import HumocapError
 from .motion import Motion
@@ -48,9 +49,9 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.overlay needs OpenCV: pip install 'humocap[video]'") from exc
 
 __all__ = ["OVERLAY_VIEWS", "SKELETON_COLOR", "check_opacity", "composite", "draw_pose", "draw_skeleton",
-           "encode_jpeg", "export_overlay", "resize", "side_colors"]
+           "encode_jpeg", "export_overlay", "figure_colors", "resize", "side_colors"]
 
-#: The stick figure's default colour, RGB.
+#: :func:`draw_skeleton`'s default colour, RGB (the editor and exports draw in :func:`figure_colors`).
 SKELETON_COLOR = (255, 200, 0)
 #: What :func:`draw_pose` and :func:`export_overlay` can draw: the stick figure or the shaded model.
 OVERLAY_VIEWS = ("skeleton", "mesh")
@@ -76,6 +77,14 @@ def side_colors(skeleton: Skeleton, color: npt.ArrayLike) -> np.ndarray:
         if tint is not None:
             out[j] = (1 - _TINT_AMOUNT) * base + _TINT_AMOUNT * tint * scale
     return out
+
+
+def figure_colors(skeleton: Skeleton, bgr: bool = False) -> np.ndarray:
+    """The stick figure's colours of :func:`draw_pose` and :func:`export_overlay`, ``(J, 3)``
+    uint8: the legend's left / right / midline colours (:data:`humocap.body_terms.SIDE_COLORS`),
+    in BGR order with ``bgr=True``."""
+    rgb = side_rgb(skeleton, uint8=True)
+    return np.ascontiguousarray(rgb[:, ::-1]) if bgr else rgb
 
 
 def check_opacity(opacity: object) -> float:
@@ -218,7 +227,7 @@ def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, 
     frame : ndarray, shape (H, W, 3), uint8
         RGB (BGR with ``bgr=True``), of ``camera``'s size.
     view : {"skeleton", "mesh"}
-        The stick figure in :data:`SKELETON_COLOR` (OpenCV; any thread), or the shaded
+        The stick figure in :func:`figure_colors` (OpenCV; any thread), or the shaded
         model rendered by ``scene`` (on the scene's thread).
     camera : Camera
         The view the model is drawn through.
@@ -235,8 +244,7 @@ def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, 
         The frame, and so the result, is in OpenCV's BGR order.
     """
     if view == "skeleton":
-        return draw_skeleton(frame, camera.project(positions), skeleton.parents,
-                             color=SKELETON_COLOR[::-1] if bgr else SKELETON_COLOR)
+        return draw_skeleton(frame, camera.project(positions), skeleton.parents, color=figure_colors(skeleton, bgr))
     if view != "mesh":
         raise HumocapError(f"view: expected one of {OVERLAY_VIEWS}, got {view!r}")
     if scene.camera != camera:
@@ -348,8 +356,7 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
         positions, transforms = motion.forward_kinematics()
         figure = points = None
         if view == "skeleton":          # the stick figure of draw_pose, its set-up done once
-            figure = _StickFigure(np.asarray(skeleton.parents), np.tile(np.array(SKELETON_COLOR[::-1], float),
-                                                                           (len(skeleton), 1)), 2, 3)
+            figure = _StickFigure(np.asarray(skeleton.parents), figure_colors(skeleton, bgr=True), 2, 3)
             points = camera.project(positions.reshape(-1, 3)).reshape(total, len(skeleton), 2)
 
         def frames():     # iterated by write_video on this thread, once its own checks have passed

@@ -215,7 +215,7 @@ def test_draw_pose_draws_either_view_in_either_channel_order(sk):
     frame = np.zeros((240, 320, 3), np.uint8)
     rgb = draw_pose(frame, "skeleton", camera, sk, positions)
     bgr = draw_pose(frame, "skeleton", camera, sk, positions, bgr=True)
-    np.testing.assert_array_equal(rgb[pelvis[1], pelvis[0]], SKELETON_COLOR)     # the joint's dot
+    np.testing.assert_array_equal(rgb[pelvis[1], pelvis[0]], (240, 228, 66))     # the midline's dot (Okabe-Ito yellow)
     np.testing.assert_array_equal(bgr[..., ::-1], rgb)
     assert not frame.any()
 
@@ -276,15 +276,21 @@ def test_skeleton_export_draws_the_motion_where_opencv_projects_it(real_clip, wa
     source, source_fps, _ = decoded(real_clip)
     assert (len(frames), size, fps) == (N_FRAMES, SIZE, pytest.approx(source_fps))
     positions = walk.joint_positions()
-    checked = 0
+    checked, sides_seen = 0, set()
     for f in (0, 13, 29):
         uv = opencv_projection(camera, positions[f])
         got, plain = frames[f].astype(int), source[f].astype(int)
+        names = walk.skeleton.joint_names
+        side = [n[0] if n[:2] in ("l_", "r_") else "c" for n in names]
         for j, (u, v) in enumerate(np.round(uv).astype(int)):
-            if 3 <= u < SIZE[0] - 3 and 3 <= v < SIZE[1] - 3:
+            # a dot within 8 px of another side's joint may be overdrawn by its dot or bone
+            crowded = any(side[k] != side[j] and np.hypot(*(uv[k] - uv[j])) < 8 for k in range(len(names)))
+            if 3 <= u < SIZE[0] - 3 and 3 <= v < SIZE[1] - 3 and not crowded:
                 dot = got[v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).mean(axis=0)   # the joint's dot
-                assert np.abs(dot - SKELETON_COLOR).max() < 40, (f, walk.skeleton.joint_names[j], dot)
+                want = {"l": (86, 180, 233), "r": (213, 94, 0)}.get(side[j], (240, 228, 66))
+                assert np.abs(dot - want).max() < 40, (f, walk.skeleton.joint_names[j], dot)
                 checked += 1
+                sides_seen.add(side[j])
         # away from the figure (bones and dots grown by 10 px: JPEG's 8x8 blocks) the frame is the video's
         near = np.zeros(SIZE[::-1], np.uint8)
         for j, p in enumerate(walk.skeleton.parents):
@@ -294,7 +300,7 @@ def test_skeleton_export_draws_the_motion_where_opencv_projects_it(real_clip, wa
         assert changed[near == 1].sum() > 200                          # the figure is there...
         assert changed[near == 0].mean() < 0.002                       # ...and nowhere else
         assert np.abs(got - plain)[near == 0].mean() < 4
-    assert checked >= 3 * 14
+    assert checked >= 12 and {"l", "r"} <= sides_seen     # both sides; the midline: test_draw_pose_...
 
 
 def test_mesh_export_renders_the_motion_through_the_camera(real_clip, walk, camera, tmp_path):
