@@ -27,7 +27,6 @@ from humocap.camera import Camera
 from humocap.demo import walk_motion
 from humocap.errors import HumocapError
 from humocap.overlay import (
-    SKELETON_COLOR,
     composite,
     draw_pose,
     draw_skeleton,
