@@ -15,9 +15,10 @@ from .errors import FileFormatError, HumocapError
 from .interpolation import METHODS, interpolate_rotations
 from .motion import KeyframeSet, KeyWarning, Motion, Pose
 from .skeleton import Skeleton, forward_kinematics
+from .targets import Target
 
 __all__ = [
-    "Skeleton", "forward_kinematics", "Pose", "Motion", "KeyframeSet", "KeyWarning",
+    "Skeleton", "forward_kinematics", "Pose", "Motion", "KeyframeSet", "KeyWarning", "Target",
     "METHODS", "interpolate_rotations", "rotations", "interpolation",
     "HumocapError", "FileFormatError", "__version__",
 ]

@@ -17,10 +17,12 @@ import numpy.typing as npt
 
 from . import _quat
 from ._validation import check_array, check_quat, check_times
+from .camera import Camera
 from .errors import HumocapError
 from .interpolation import Method, check_method, interpolate_rotations
 from .rotations import euler_from_quat_per_joint, quat_from_euler_per_joint
 from .skeleton import Skeleton, forward_kinematics
+from .targets import KeyTargets, Target
 
 __all__ = ["Pose", "Motion", "KeyframeSet", "KeySnapshot", "KeyWarning", "MAX_FRAMES", "MAX_MOTION_BYTES",
            "MAX_VALUE", "frame_limit"]
@@ -353,7 +355,8 @@ class KeyWarning:
     ``kind`` is one of ``"over_half_turn"`` (a joint turns more than 180° between two
     keys: slerp will take the short way round; add the ``suggested_frame`` key),
     ``"near_half_turn"`` (between 170° and 180°: which way it turns is fragile),
-    ``"joint_limit"`` and ``"outside_video"``.
+    ``"joint_limit"``, ``"outside_video"`` and ``"high_residual"`` (the key's pose projects
+    far from its pinned targets; ``joint`` is the worst point, a joint or a site).
     """
 
     kind: str
@@ -368,8 +371,13 @@ class KeyWarning:
 
 
 @dataclass(eq=False)
-class KeyframeSet:
+class KeyframeSet(KeyTargets):
     """Key poses at chosen frames of a video, and everything needed to reopen the session.
+
+    Each key may carry 2D targets and pinned depth branches (:mod:`humocap.targets`:
+    :meth:`targets`, :meth:`set_target`, :meth:`branches`, :meth:`set_branch`); they
+    belong to the key (removing it drops them, :meth:`move` moves them, :meth:`set`
+    keeps them) and are part of :meth:`snapshot`.
 
     Parameters
     ----------
@@ -396,6 +404,8 @@ class KeyframeSet:
     notes: str = ""
     editor: dict | None = None
     _keys: dict[int, Pose] = field(default_factory=dict, repr=False)
+    _targets: dict[int, dict[str, Target]] = field(default_factory=dict, repr=False)
+    _branches: dict[int, dict[str, str]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.fps, bool) or not isinstance(self.fps, (int, float, np.integer, np.floating)) \
@@ -404,6 +414,12 @@ class KeyframeSet:
         self.fps = float(self.fps)
         # a set of its own (dataclasses.replace passes the old dict), checked against n_frames
         self._keys = {self.check_frame(f, "keys.frame"): self._accept(p) for f, p in dict(self._keys).items()}
+        targets, branches = dict(self._targets), dict(self._branches)
+        self._targets, self._branches = {}, {}
+        for f, marks in targets.items():
+            self.set_targets(f, marks)
+        for f, marks in branches.items():
+            self.set_branches(f, marks)
 
     def __setattr__(self, name: str, value: object) -> None:
         if name == "n_frames":
@@ -466,7 +482,8 @@ class KeyframeSet:
         return Pose._checked(pose.root_position, pose.rotations, pose.euler, orders)
 
     def set(self, frame: int, pose: Pose) -> None:
-        """Record ``pose`` as the key at ``frame`` (replacing any key there)."""
+        """Record ``pose`` as the key at ``frame`` (replacing any key there; its targets and
+        pinned branches stay: a slider move keeps them)."""
         frame = self.check_frame(frame)
         self._keys[frame] = self._accept(pose)
 
@@ -478,10 +495,12 @@ class KeyframeSet:
         self._keys.update(checked)
 
     def snapshot(self) -> KeySnapshot:
-        """The keys (and camera) now: an immutable value for undo, cheap to take (poses are
-        immutable and shared, not copied).  :meth:`restore` brings it back."""
+        """The keys (with their targets and branches, and the camera) now: an immutable value
+        for undo, cheap to take (poses, targets and each key's target dict are immutable and
+        shared, not copied).  :meth:`restore` brings it back."""
         return KeySnapshot(tuple(sorted(self._keys.items(), key=lambda kv: kv[0])), self.n_frames,
-                           None if self.camera is None else copy.deepcopy(self.camera))
+                           None if self.camera is None else copy.deepcopy(self.camera),
+                           tuple(sorted(self._targets.items())), tuple(sorted(self._branches.items())))
 
     def restore(self, snapshot: KeySnapshot) -> None:
         """Make the keys (and camera) those of ``snapshot`` (from :meth:`snapshot`)."""
@@ -497,9 +516,16 @@ class KeyframeSet:
         if past or snapshot.n_frames > frame_limit(n):
             raise HumocapError(f"snapshot: n_frames {snapshot.n_frames} does not hold its keys {past[:5]} "
                                "or is over the limit")
+        have = {f for f, _ in snapshot.keys}
+        loose = [f for f, _ in snapshot.targets + snapshot.branches if f not in have]
+        if loose:
+            raise HumocapError(f"snapshot: it has targets or branches at frames {loose[:5]} without a key; "
+                               "it is not a snapshot of a KeyframeSet")
         self._keys = {}
         self.n_frames = snapshot.n_frames
         self._keys = dict(snapshot.keys)
+        self._targets = dict(snapshot.targets)
+        self._branches = dict(snapshot.branches)
         self.camera = None if snapshot.camera is None else copy.deepcopy(snapshot.camera)
 
     @classmethod
@@ -527,19 +553,22 @@ class KeyframeSet:
         return keys
 
     def remove(self, frame: int) -> Pose:
-        """Delete the key at ``frame`` and return it."""
+        """Delete the key at ``frame`` (and its targets and branches) and return its pose."""
         if frame not in self._keys:
             raise HumocapError(f"frame: there is no key at frame {frame}")
+        self._drop_marks(frame)
         return self._keys.pop(frame)
 
     def move(self, frame: int, to: int) -> None:
-        """Move the key at ``frame`` to frame ``to`` (which must be free)."""
+        """Move the key at ``frame`` (with its targets and branches) to frame ``to`` (which
+        must be free)."""
         to = self.check_frame(to, "to")
         if frame not in self._keys:
             raise HumocapError(f"frame: there is no key at frame {frame}")
         if to != frame and to in self._keys:
             raise HumocapError(f"to: frame {to} already has a key; remove it first")
         self._keys[to] = self._keys.pop(frame)
+        self._move_marks(frame, to)
 
     @property
     def frames(self) -> list[int]:
@@ -605,16 +634,23 @@ class KeyframeSet:
         return Motion(interpolate_positions(kt, roots, t, cubic=method == "spline"), rot, self.fps,
                       self.skeleton, frames=None if frames is None else t)
 
-    def check(self, video_frames: int | None = None) -> list[KeyWarning]:
+    def check(self, video_frames: int | None = None, *, residual_px: float = 8.0,
+              camera: Camera | None = None) -> list[KeyWarning]:
         """Warnings about the keys, in frame order (see :class:`KeyWarning`).
 
         ``video_frames``: the length of the video the keys are posed on, when it may be
         shorter than the key range (a file reopened against another video): keys from that
         frame on are reported as ``"outside_video"`` (they are kept; move or remove them).
+
+        ``residual_px``: keys whose pose projects farther than this (RMS pixels) from their
+        pinned targets are ``"high_residual"``, seen through ``camera`` (default: the set's
+        :attr:`camera`; without either, that check is skipped).
         """
         out: list[KeyWarning] = []
         if not self._keys:
             return out
+        out.extend(KeyWarning("high_residual", message, f, point)
+                   for f, point, message in self._residual_problems(residual_px, camera))
         names = self.skeleton.joint_names
         kt, _, quats, euler = self._stacked()
         frames = [int(f) for f in kt]
@@ -686,16 +722,21 @@ def _between(a: int, b: int) -> str:
 @dataclass(frozen=True, eq=False)
 class KeySnapshot:
     """The keys of a :class:`KeyframeSet` at one moment (:meth:`KeyframeSet.snapshot`):
-    ``keys`` as ``(frame, Pose)`` pairs in frame order, the frame count and the camera."""
+    ``keys`` as ``(frame, Pose)`` pairs in frame order, the frame count, the camera, and
+    the keys' ``targets`` and ``branches`` as ``(frame, dict)`` pairs (dicts not to be
+    changed: they are shared with the set)."""
 
     keys: tuple[tuple[int, Pose], ...]
     n_frames: int
     camera: dict | None = None
+    targets: tuple[tuple[int, dict[str, Target]], ...] = ()
+    branches: tuple[tuple[int, dict[str, str]], ...] = ()
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, KeySnapshot):
             return NotImplemented
         return (self.n_frames == other.n_frames and self.camera == other.camera
+                and self.targets == other.targets and self.branches == other.branches
                 and len(self.keys) == len(other.keys)
                 and all(fa == fb and pa == pb for (fa, pa), (fb, pb) in zip(self.keys, other.keys)))
 

@@ -19,6 +19,10 @@ Editing rules (what a user of an animation tool expects):
 * Joint angles are the Euler angles as entered (radians, each joint's order); they are
   recomputed from the quaternion only when the frame or the keys change, never while
   one is being edited (that is what makes Euler sliders jump near gimbal lock).
+* Assisted posing (:mod:`humocap.posing`, mixed in): drag a joint or a site on the frame
+  (:meth:`~humocap.posing.AssistedPosing.drag`, one undo step per drag), 2D targets that
+  can be pinned, unpinned or cleared, depth flips, residuals.  A slider move keeps the
+  key's targets; :meth:`~humocap.posing.AssistedPosing.residuals` then shows what it did.
 
 Another editor of the same file (a second session, editor or process): the session
 remembers the file's :class:`~humocap.io.files.FileStamp` (mtime, size, SHA-256) from
@@ -52,7 +56,9 @@ from .errors import HumocapError
 from .interpolation import METHODS, Method
 from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
+from .camera import Camera
 from .motion import KeyframeSet, KeySnapshot, Motion, Pose
+from .posing import AssistedPosing
 
 __all__ = ["PoseSession", "Merge", "WriteConflict"]
 
@@ -70,7 +76,7 @@ class Merge:
     added : tuple of int
         Key frames only the file had: taken into the session.
     conflicts : tuple of int
-        Key frames both have with different poses.
+        Key frames both have with different keys (pose, targets or pinned branches).
     taken_from_theirs : tuple of int
         The conflicting frames where the file's pose was taken (the others kept this
         session's pose).
@@ -196,7 +202,7 @@ def _report_at_exit(session: PoseSession, exc: BaseException) -> None:
         pass
 
 
-class PoseSession:
+class PoseSession(AssistedPosing):
     """Edit the key frames of one video.
 
     Parameters
@@ -214,6 +220,9 @@ class PoseSession:
         What the file at ``path`` was when ``keys`` were read from it (from
         :func:`humocap.io.keyframes.load_stamped`; None: there was no file).  By default
         the file as it is now; :meth:`open` passes the stamp of the bytes it read.
+    camera : humocap.camera.Camera, optional
+        The camera of targets and drags while the key file has none (``keys.camera``, at
+        the video's full size, is used when set): e.g. ``Camera.default(*video.size)``.
 
     Attributes
     ----------
@@ -224,7 +233,8 @@ class PoseSession:
 
     def __init__(self, keys: KeyframeSet, path: str | os.PathLike | None = None, *,
                  method: Method = "slerp", auto_key: bool = True, autosave: bool = True,
-                 stamp: FileStamp | None | object = _ON_DISK):
+                 stamp: FileStamp | None | object = _ON_DISK, camera: Camera | None = None):
+        self._init_posing(camera)
         self.keys = keys
         self.path = None if path is None else Path(path)
         self.auto_key = auto_key
@@ -318,6 +328,7 @@ class PoseSession:
         with self._lock:
             self.frame = frame
             self._pending_edit = False
+            self._forget_marks()
             self._close_undo_group()
             self.pose = self.pose_at(frame)
             return self.pose
@@ -366,7 +377,8 @@ class PoseSession:
             if self.frame not in self.keys:
                 raise HumocapError(f"there is no key at frame {self.frame} to delete")
             self._checkpoint(("delete",), merge=False)
-            self.keys.remove(self.frame)
+            self.keys.remove(self.frame)                # with its targets
+            self._forget_marks()
             self._changed()
             self.pose = self.pose_at(self.frame)
 
@@ -385,6 +397,7 @@ class PoseSession:
                 self._undo.pop()
                 raise
             self.frame = int(to)
+            self._forget_marks()
             self._changed()
             self.pose = self.pose_at(self.frame)
 
@@ -417,7 +430,8 @@ class PoseSession:
         return pose
 
     def _record(self) -> None:
-        self.keys.set(self.frame, self.pose)
+        self.keys.set(self.frame, self.pose)           # the key's targets stay
+        self._commit_marks()
         self._pending_edit = False
         self._changed()
 
@@ -462,6 +476,7 @@ class PoseSession:
         self.keys.restore(keys)
         self.frame = frame
         self._pending_edit = False
+        self._forget_marks()
         self._changed()
         self.pose = self.pose_at(frame)
 
@@ -576,8 +591,9 @@ class PoseSession:
               apply: bool = True) -> Merge:
         """Merge the keys in the file (another editor's) with the session's.
 
-        Key frames only one side has are kept; on a frame both have with different
-        poses (:attr:`Merge.conflicts`) ``prefer`` decides, except for the frames in
+        A key is its pose with its targets and pinned branches: one unit.  Key frames only
+        one side has are kept; on a frame both have with different keys
+        (:attr:`Merge.conflicts`) ``prefer`` decides, except for the frames in
         ``take_theirs``, which take the file's pose.  With ``apply=False`` nothing changes
         (a preview).  Applied, the merge is one undo step and is autosaved over the file.
         The way out of a :attr:`conflict` that keeps the keys of both.
@@ -601,7 +617,7 @@ class PoseSession:
                     raise HumocapError(f"{self.path}: the file's skeleton differs from this session's: "
                                        "its keys cannot be merged; reload it or save as another file")
                 added = tuple(f for f in theirs.frames if f not in mine)
-                conflicts = tuple(f for f in theirs.frames if f in mine and not theirs[f] == mine[f])
+                conflicts = tuple(f for f in theirs.frames if f in mine and not mine.same_key(f, theirs))
                 outside = [f for f in added if f >= mine.n_frames]
                 if outside:
                     raise HumocapError(f"{self.path}: the file has keys at frames "
@@ -613,7 +629,7 @@ class PoseSession:
                     return result
                 self._checkpoint(("merge",), merge=False)
                 try:
-                    mine.update({f: theirs[f] for f in added + from_theirs})   # all or none
+                    mine.take(theirs, added + from_theirs)     # poses with their targets; all or none
                 except BaseException:
                     self._undo.pop()
                     raise
@@ -626,6 +642,7 @@ class PoseSession:
     def _after_file_change(self) -> None:
         self.frame = min(self.frame, self.keys.n_frames - 1)
         self._pending_edit = False
+        self._forget_marks()
         self._changed()
         self.pose = self.pose_at(self.frame)
 

@@ -55,7 +55,7 @@ def test_file_is_readable_json_with_the_documented_header(tmp_path):
     path = tmp_path / "k.humocap.json"
     make_session(n_keys=3, n_frames=10).save(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
-    assert doc["format"] == "humocap-keyframes" and doc["version"] == 1
+    assert doc["format"] == "humocap-keyframes" and doc["version"] == 2
     key = doc["keys"][0]
     assert set(key["rotations"]) == set(Skeleton.humanoid().joint_names)
     assert len(key["rotations"]["l_elbow"]) == 4 and len(key["euler"]["l_elbow"]) == 3
@@ -149,7 +149,7 @@ def test_duplicate_keys_are_refused(tmp_path, good_doc):
 
 
 def test_a_newer_version_is_refused_clearly(tmp_path, good_doc):
-    good_doc["version"] = 2
+    good_doc["version"] = 3
     err = load_error(write(tmp_path, good_doc))
     assert err.field == "version" and "newer humocap" in str(err) and "Upgrade" in str(err)
 
@@ -217,7 +217,7 @@ def test_huge_numbers_are_format_errors_naming_the_field(tmp_path, good_doc):
     cases = [
         (text.replace('"fps": 29.97', '"fps": 1' + "0" * 400), "fps"),
         (text.replace('"n_frames": 50', '"n_frames": ' + "9" * 5000), "n_frames"),
-        (text.replace('"version": 1', '"version": ' + "1" * 5000), "version"),
+        (text.replace('"version": 2', '"version": ' + "1" * 5000), "version"),
         (text.replace('"frame": 12', '"frame": ' + "7" * 5000), "editor.frame"),
     ]
     root0 = json.dumps(good_doc["keys"][0]["root_position"][0])

@@ -4,7 +4,7 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
 
     {
       "format": "humocap-keyframes",
-      "version": 1,
+      "version": 2,
       "fps": 50.0,
       "n_frames": 205,
       "video": {"path": "clip.mp4", "fingerprint": "…"} | null,
@@ -22,13 +22,22 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
       "keys": [
           {"frame": 0, "root_position": [x, y, z],
            "rotations": {"HumanoidRoot": [w, x, y, z], …},       # every joint
-           "euler": {"HumanoidRoot": [a, b, c], …} | absent}, …]
+           "euler": {"HumanoidRoot": [a, b, c], …} | absent,
+           "targets": {"l_wrist": {"uv": [u, v], "pinned": true}, …} | absent,   # version 2
+           "branches": {"l_elbow": "near", …} | absent}, …]                      # version 2
     }
 
 Positions in metres, quaternions (w, x, y, z), Euler angles in radians in each joint's
 intrinsic order (the angles the user entered; absent for keys made from quaternions,
 e.g. imported motion capture); joint limits in degrees.  Floats are written with Python's shortest round-trip repr, so a
 save/load cycle is exact.
+
+Versions: **2** adds, per key, the 2D ``targets`` (point → pixels ``uv`` of the file's
+camera at the video's full size, and ``pinned``: whether the fit uses it; a point is a
+joint or a site of the skeleton) and the user's pinned depth ``branches`` (limb →
+``"near"``/``"far"``; see :mod:`humocap.targets`).  Version **1** files (no targets) open
+unchanged; humocap writes version 2.  A file of a newer version is refused with a message
+saying so.
 
 Writes are atomic (:mod:`humocap.io.files`): a crash or a kill at any moment leaves
 either the old file or the new one, never a torn one.
@@ -63,13 +72,16 @@ from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose, frame_limit
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
+from ..targets import BRANCHES, Target, limb_names
 from .files import FileStamp, atomic_write_text, read_stamped
 
 __all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
            "dumps", "loads", "to_dict", "from_dict", "atomic_write_text"]
 
 FORMAT = "humocap-keyframes"
-VERSION = 1
+VERSION = 2
+#: The first version with per-key ``targets`` and ``branches``.
+TARGETS_VERSION = 2
 
 _MAX_INT_DIGITS = 18          # |n| < 10**18: exact in int64, far below float overflow
 _EULER_TOL = 1e-6             # rad: entered Euler angles and their quaternion must agree
@@ -103,6 +115,11 @@ def to_dict(keys: KeyframeSet) -> dict[str, Any]:
         }
         if pose.euler is not None:
             entry["euler"] = {n: pose.euler[i].tolist() for i, n in enumerate(sk.joint_names)}
+        targets, branches = keys.targets(frame), keys.branches(frame)
+        if targets:
+            entry["targets"] = {p: {"uv": [t.u, t.v], "pinned": t.pinned} for p, t in targets.items()}
+        if branches:
+            entry["branches"] = branches
         doc_keys.append(entry)
     return {
         "format": FORMAT, "version": VERSION,
@@ -336,6 +353,9 @@ class _Keys(NamedTuple):
     quats: np.ndarray           # (K, J, 4), as written (unit within 1e-6)
     euler: np.ndarray           # (E, J, 3), for the keys in `entered`
     entered: np.ndarray         # (E,) indices of the keys with Euler angles
+    # (key index, targets, branches) of the keys that have either: as read, then (after
+    # _check_marks) as {point: Target} and {limb: side}
+    marks: tuple = ()
 
 
 class _Document(NamedTuple):
@@ -392,6 +412,7 @@ def _validate(doc: Any, r: _Reader, keys: _Keys | None = None) -> _Document:
         keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
     else:
         keys = _check_keys(r, keys, skeleton, n_frames)
+    keys = _check_marks(r, keys, skeleton, version)
     return _Document(fps, n_frames, video, camera, notes, editor, skeleton, keys)
 
 
@@ -409,9 +430,13 @@ def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int =
     frames, roots, entered = [], [], []
     quat_rows: list[Any] = []
     euler_rows: list[Any] = []
+    marks = []
     for k, entry in enumerate(entries):
         try:
             frame, rot, eul = entry["frame"], entry["rotations"], entry.get("euler")
+            targets, branches = entry.get("targets"), entry.get("branches")
+            if targets is not None or branches is not None:
+                marks.append((offset + k, targets, branches))
             roots.append(entry["root_position"])
             if type(frame) is not int or type(rot) is not dict or len(rot) != nj:
                 raise KeyError
@@ -430,7 +455,7 @@ def _key_arrays(r: _Reader, entries: list, names: tuple[str, ...], offset: int =
     if roots_a is None or quats is None or euler is None:
         _key_errors(r, entries, names, 0, offset)
     return _Keys(np.array(frames, dtype=np.int64), roots_a, quats.reshape(n, nj, 4),
-                 euler.reshape(len(entered), nj, 3), np.array(entered, dtype=np.int64))
+                 euler.reshape(len(entered), nj, 3), np.array(entered, dtype=np.int64), tuple(marks))
 
 
 def _joined(parts: list[_Keys], nj: int) -> _Keys:
@@ -439,14 +464,67 @@ def _joined(parts: list[_Keys], nj: int) -> _Keys:
     if not parts:
         return _Keys(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nj, 4)), np.zeros((0, nj, 3)),
                      np.zeros(0, np.int64))
-    return _Keys(*(np.concatenate(arrays) for arrays in zip(*parts)))
+    arrays = (np.concatenate(columns) for columns in zip(*(part[:-1] for part in parts)))
+    return _Keys(*arrays, tuple(m for part in parts for m in part.marks))
+
+
+def _check_marks(r: _Reader, keys: _Keys, skeleton: Skeleton, version: int) -> _Keys:
+    """The keys' targets and branches (version 2), every field checked: unknown points and
+    limbs, pixels that are not two finite numbers, ``pinned`` not true/false."""
+    if not keys.marks:
+        return keys
+    k0 = keys.marks[0][0]
+    if version < TARGETS_VERSION:
+        field = "targets" if keys.marks[0][1] is not None else "branches"
+        raise r.fail(f"keys[{k0}].{field}", f"per-key {field} are new in format version {TARGETS_VERSION}, "
+                     f"but the file says version {version}")
+    points = skeleton.point_names
+    limbs = limb_names(skeleton)
+    out = []
+    for k, targets, branches in keys.marks:
+        w = f"keys[{k}]"
+        frame = int(keys.frames[k])
+        checked: dict[str, Target] = {}
+        if targets is not None:
+            if not isinstance(targets, dict):
+                raise r.fail(f"{w}.targets", f"expected an object of point name → target, got {_kind(targets)}")
+            for name, t in targets.items():
+                f = f"{w}.targets.{name}"
+                if name not in points:
+                    raise r.fail(f, f"key at frame {frame}: unknown point {name!r}; a target names a joint or "
+                                 f"a site of the skeleton ({', '.join(points[:4])}, ..., {points[-1]})")
+                if not isinstance(t, dict) or set(t) != {"uv", "pinned"}:
+                    got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else _kind(t)
+                    raise r.fail(f, f'key at frame {frame}: expected {{"uv": [u, v], "pinned": true/false}}, '
+                                 f"got {got}")
+                u, v = r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")
+                if not isinstance(t["pinned"], bool):
+                    raise r.fail(f"{f}.pinned", f"key at frame {frame}: expected true or false, "
+                                 f"got {_kind(t['pinned'])}")
+                checked[name] = Target(float(u), float(v), t["pinned"])
+        pinned: dict[str, str] = {}
+        if branches is not None:
+            if not isinstance(branches, dict):
+                raise r.fail(f"{w}.branches", f"expected an object of limb → \"near\" or \"far\", "
+                             f"got {_kind(branches)}")
+            for limb, side in branches.items():
+                if limb not in limbs:
+                    raise r.fail(f"{w}.branches.{limb}", f"key at frame {frame}: {limb!r} is not a limb; "
+                                 f"limbs are {', '.join(limbs)}")
+                if not isinstance(side, str) or side not in BRANCHES:
+                    got = repr(side) if isinstance(side, str) else _kind(side)
+                    raise r.fail(f"{w}.branches.{limb}", f'key at frame {frame}: expected "near" or "far", '
+                                 f"got {got}")
+                pinned[limb] = side
+        out.append((k, checked, pinned))
+    return keys._replace(marks=tuple(out))
 
 
 def _check_keys(r: _Reader, keys: _Keys, skeleton: Skeleton, n_frames: int) -> _Keys:
     """The checks across keys, vectorised: frames inside the video and unique, unit
     quaternions, entered Euler angles that describe the quaternions."""
     names = skeleton.joint_names
-    frames, _, quats, euler, entered_a = keys
+    frames, _, quats, euler, entered_a, _ = keys
 
     outside = np.flatnonzero((frames < 0) | (frames >= n_frames))
     if outside.size:
@@ -536,6 +614,9 @@ def _build(d: _Document, r: _Reader) -> KeyframeSet:
                 poses[k] = pose
         # every key is in exactly one of the two row sets above, so no None is left
         out.update(zip(ks.frames.tolist(), cast("list[Pose]", poses)))
+        for k, targets, branches in ks.marks:          # checked by _check_marks
+            out.set_targets(int(ks.frames[k]), targets)
+            out.set_branches(int(ks.frames[k]), branches)
     except HumocapError as exc:  # the checks above cover these; kept so nothing leaves unnamed
         raise r.fail("keys", str(exc)) from None
     return out

@@ -1,0 +1,341 @@
+"""Assisted posing in a session: drag a joint or a site on the frame and the humanoid follows.
+
+One job: the editing model of issue 10 that :class:`humocap.session.PoseSession` mixes in
+(:class:`AssistedPosing`), so that the editor only forwards canvas events and everything
+is testable without a browser.  The math is :mod:`humocap.fit`'s; the targets are
+:mod:`humocap.targets`'.
+
+Conventions: targets, drags and residuals are in the pixels of the session's
+:attr:`~AssistedPosing.camera`: the key file's camera, at the **video's full resolution**
+(a view that shows a smaller copy converts its pointer positions first, with
+:func:`humocap.targets.scale_pixels`).  A drag:
+
+* ``drag(point, uv)`` while the pointer moves: the pose follows, fitted to the key's
+  pinned targets plus this point at ``uv``, started from (and held towards) the pose
+  before the drag, on the same depth branches (``flips="keep"``, loose tolerance: the
+  fast path).  Only :attr:`pose` changes: no key, no undo step, no autosave yet.
+* ``drag(point, uv, final=True)`` on release: the point's target is set (pinned) on the
+  key, the key is made by the auto-key rules, and the pose is refitted with the
+  neighbouring keys deciding the depth branches, the key's pinned branches kept and the
+  alternatives ranked.  The whole drag is one undo step.
+
+With ``auto_key`` off, target and branch edits stay pending with the pose until
+``set_key`` (moving to another frame discards them), as pose edits do.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from . import fit
+from .camera import Camera
+from .errors import HumocapError
+from .motion import KeyframeSet, Pose
+from .targets import Target, TargetResiduals, check_branch, check_point, check_uv, target_residuals
+
+__all__ = ["AssistedPosing", "DRAG_TOL", "DRAG_MAX_ITER"]
+
+#: Relative cost decrease at which a fit during a drag stops (the fast path).
+DRAG_TOL = 1e-3
+#: Solver iterations per stage of a fit during a drag.
+DRAG_MAX_ITER = 30
+
+
+@dataclass(frozen=True)
+class _Drag:
+    point: str
+    frame: int
+    start: Pose                     # the pose before the drag: the fit's start and prior
+
+
+class AssistedPosing:
+    """Targets, drags, depth flips and residuals of a :class:`~humocap.session.PoseSession`.
+
+    The host provides ``keys``, ``frame``, ``pose``, ``skeleton``, ``auto_key``, ``_lock``,
+    ``_pending_edit``, ``previous_key``/``next_key``, ``_checkpoint(group, merge)`` and
+    ``_changed()``, and calls :meth:`_init_posing` once, :meth:`_commit_marks` after it
+    records a key and :meth:`_forget_marks` when the frame or the keys are replaced.
+    """
+
+    if TYPE_CHECKING:
+        keys: KeyframeSet
+        frame: int
+        pose: Pose
+        auto_key: bool
+        _lock: threading.RLock
+        _pending_edit: bool
+
+        @property
+        def skeleton(self) -> Any: ...
+
+        def previous_key(self) -> int | None: ...
+
+        def next_key(self) -> int | None: ...
+
+        def _checkpoint(self, group: Hashable, merge: bool) -> None: ...
+
+        def _changed(self) -> None: ...
+
+    def _init_posing(self, camera: Camera | None) -> None:
+        if camera is not None and not isinstance(camera, Camera):
+            raise HumocapError(f"camera: expected a humocap.camera.Camera, got {type(camera).__name__}")
+        self._default_camera = camera
+        self._camera_memo: tuple[str, Camera] | None = None
+        self._marks: tuple[dict[str, Target], dict[str, str]] | None = None   # pending (auto_key off)
+        self._drag: _Drag | None = None
+        self._fit: tuple[int, Pose, fit.PoseFit] | None = None               # the last fit, its frame
+        self._alternatives: tuple[int, Pose, dict] | None = None
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def camera(self) -> Camera:
+        """The camera the targets are in: the key file's (``keys.camera``, full video size),
+        else the ``camera=`` the session was made with."""
+        d = self.keys.camera
+        if d is None:
+            if self._default_camera is None:
+                raise HumocapError("camera: this session has none: the key file has no camera and none was "
+                                   "given (PoseSession(camera=...) or set_camera(Camera.to_dict()))")
+            return self._default_camera
+        key = repr(d)
+        if self._camera_memo is None or self._camera_memo[0] != key:
+            try:
+                self._camera_memo = (key, Camera.from_dict(d))
+            except HumocapError as exc:
+                raise HumocapError(f"camera: the key file's camera is not usable: {exc}") from None
+        return self._camera_memo[1]
+
+    @property
+    def targets(self) -> dict[str, Target]:
+        """The current frame's targets (point → :class:`~humocap.targets.Target`): the
+        key's, or those pending with the pose (``auto_key`` off)."""
+        with self._lock:
+            if self._marks is not None:
+                return dict(self._marks[0])
+            return self.keys.targets(self.frame) if self.frame in self.keys else {}
+
+    @property
+    def branches(self) -> dict[str, str]:
+        """The current frame's pinned depth branches (limb → ``"near"``/``"far"``)."""
+        with self._lock:
+            if self._marks is not None:
+                return dict(self._marks[1])
+            return self.keys.branches(self.frame) if self.frame in self.keys else {}
+
+    @property
+    def dragging(self) -> str | None:
+        """The point being dragged (between the first :meth:`drag` and its release), or None."""
+        return None if self._drag is None else self._drag.point
+
+    @property
+    def last_fit(self) -> fit.PoseFit | None:
+        """The newest fit of the current frame (a drag's or :meth:`refit`'s), or None."""
+        f = self._fit
+        return f[2] if f is not None and f[0] == self.frame else None
+
+    def residuals(self) -> TargetResiduals:
+        """How far the current pose projects from the current frame's targets: per point
+        (px, and mm at the point's depth), RMS over the pinned ones.  After a slider move it
+        shows what the move did to the fit."""
+        with self._lock:
+            return target_residuals(self.skeleton, self.camera, self.pose, self.targets)
+
+    def alternatives(self) -> dict[str, list[fit.DepthAlternative]]:
+        """The depth alternatives of the current pose: limb → its two
+        :class:`~humocap.fit.DepthAlternative`, best first (the last fit's when it made this
+        pose, else ranked now with the neighbouring keys); ``{}`` without pinned targets."""
+        with self._lock:
+            last = self._fit
+            if last is not None and last[0] == self.frame and last[1] is self.pose and last[2].alternatives:
+                return last[2].alternatives
+            cached = self._alternatives
+            if cached is not None and cached[0] == self.frame and cached[1] is self.pose:
+                return cached[2]
+            uv = self._pinned_uv()
+            alts = {} if not uv else fit.depth_alternatives(
+                self.skeleton, self.camera, self.pose, uv, neighbours=self._neighbours())
+            self._alternatives = (self.frame, self.pose, alts)
+            return alts
+
+    # ------------------------------------------------------------------ targets
+    def _check_inside(self, point: str, uv: object) -> tuple[float, float]:
+        u, v = check_uv(uv, f"frame {self.frame}, point {point}")
+        cam = self.camera
+        if not (-0.5 <= u <= cam.width - 0.5 and -0.5 <= v <= cam.height - 0.5):
+            raise HumocapError(f"frame {self.frame}, point {point}: ({u:.1f}, {v:.1f}) is outside the "
+                               f"{cam.width}×{cam.height} image of the camera (u in -0.5..{cam.width - 0.5}, "
+                               f"v in -0.5..{cam.height - 0.5}); targets are in the video's pixels")
+        return u, v
+
+    def _point(self, point: object) -> str:
+        return check_point(self.skeleton, point, f"frame {self.frame}")
+
+    def set_target(self, point: str, uv, *, pinned: bool = True) -> None:
+        """Set the target of ``point`` on the current key (making the key by the auto-key
+        rules); one undo step.  The pose does not move (see :meth:`refit`)."""
+        with self._lock:
+            name = self._point(point)
+            u, v = self._check_inside(name, uv)
+            targets = self.targets
+            targets[name] = Target(u, v, pinned)
+            self._set_marks(targets, self.branches, ("target", name))
+
+    def pin(self, point: str) -> None:
+        """Let the fit use ``point``'s target again (one undo step)."""
+        self._set_pinned(point, True)
+
+    def unpin(self, point: str) -> None:
+        """Keep ``point``'s target (shown) but leave it out of the fit (one undo step)."""
+        self._set_pinned(point, False)
+
+    def _set_pinned(self, point: str, pinned: bool) -> None:
+        with self._lock:
+            name = self._point(point)
+            targets = self.targets
+            if name not in targets:
+                raise HumocapError(f"frame {self.frame}, point {name}: there is no target to "
+                                   f"{'pin' if pinned else 'unpin'}")
+            if targets[name].pinned == pinned:
+                return
+            targets[name] = Target(targets[name].u, targets[name].v, pinned)
+            self._set_marks(targets, self.branches, ("pin", name))
+
+    def clear_target(self, point: str) -> None:
+        """Remove ``point``'s target (one undo step; nothing happens if it has none)."""
+        with self._lock:
+            name = self._point(point)
+            targets = self.targets
+            if targets.pop(name, None) is not None:
+                self._set_marks(targets, self.branches, ("clear", name))
+
+    def clear_targets(self) -> None:
+        """Remove every target of the current frame (one undo step)."""
+        with self._lock:
+            if self.targets:
+                self._set_marks({}, self.branches, ("clear",))
+
+    def set_branch(self, limb: str, side: str | None) -> None:
+        """Pin (``"near"``/``"far"``) or unpin (None) a limb's depth branch without moving it."""
+        with self._lock:
+            limb, side = check_branch(self.skeleton, limb, side, f"frame {self.frame}")
+            branches = self.branches
+            if side is None:
+                branches.pop(limb, None)
+            else:
+                branches[limb] = side
+            self._set_marks(self.targets, branches, ("branch", limb))
+
+    # ------------------------------------------------------------------ fitting
+    def drag(self, point: str, uv, *, final: bool = False) -> fit.PoseFit:
+        """Move ``point`` (a joint or site) to ``uv`` (pixels of :attr:`camera`) and fit.
+
+        Call it for every pointer move (``final=False``: the fast fit, only :attr:`pose`
+        changes) and once on release (``final=True``: the target is set on the key and the
+        pose refitted with the neighbouring keys; one undo step for the whole drag).
+        Raises :class:`HumocapError` naming the frame and the point for a position outside
+        the image or not finite, or an unknown point; the drag then goes on from where it was.
+        """
+        with self._lock:
+            name = self._point(point)
+            u, v = self._check_inside(name, uv)
+            d = self._drag
+            if d is None or d.point != name or d.frame != self.frame:
+                start = self.pose if d is None or d.frame != self.frame else d.start   # another point: restart
+                d = self._drag = _Drag(name, self.frame, start)
+            uv_fit = {p: t.uv for p, t in self.targets.items() if t.pinned and p != name}
+            uv_fit[name] = (u, v)
+            if not final:
+                result = fit.fit_pose(self.skeleton, self.camera, uv_fit, init=d.start, flips="keep",
+                                      tol=DRAG_TOL, max_iter=DRAG_MAX_ITER)
+                self.pose = result.pose
+                self._fit = (self.frame, result.pose, result)
+                return result
+            result = self._full_fit(uv_fit, d.start)
+            self._drag = None
+            targets = self.targets
+            targets[name] = Target(u, v, True)
+            self._set_marks(targets, self.branches, ("drag", name), pose=result.pose)
+            self._fit = (self.frame, result.pose, result)
+            return result
+
+    def cancel_drag(self) -> None:
+        """Abandon a drag before its release: the pose returns to where it was."""
+        with self._lock:
+            if self._drag is not None and self._drag.frame == self.frame:
+                self.pose = self._drag.start
+            self._drag = None
+
+    def refit(self) -> fit.PoseFit:
+        """Fit the current pose to the current frame's pinned targets, as a drag's release
+        does (neighbouring keys, pinned branches, alternatives); one undo step.  E.g. after
+        pinning or unpinning a target, or a slider move."""
+        with self._lock:
+            uv = self._pinned_uv()
+            if not uv:
+                raise HumocapError(f"frame {self.frame}: there are no pinned targets to fit")
+            self._drag = None
+            result = self._full_fit(uv, self.pose)
+            self._set_marks(self.targets, self.branches, ("refit",), pose=result.pose)
+            self._fit = (self.frame, result.pose, result)
+            return result
+
+    def flip(self, limb: str) -> Pose:
+        """Put ``limb`` on its other depth branch (its joints keep their pixels) and pin that
+        branch on the key; one undo step.  Returns the new pose."""
+        with self._lock:
+            limb, _ = check_branch(self.skeleton, limb, None, f"frame {self.frame}")
+            cam = self.camera
+            self._drag = None
+            try:
+                pose = fit.flip(self.pose, limb, self.skeleton, cam)
+            except HumocapError as exc:
+                raise HumocapError(f"frame {self.frame}: {exc}") from None
+            branches = self.branches
+            branches[limb] = fit.branch(self.skeleton, cam, pose, limb)
+            self._set_marks(self.targets, branches, ("flip", limb), pose=pose)
+            return pose
+
+    def _pinned_uv(self) -> dict[str, tuple[float, float]]:
+        return {p: t.uv for p, t in self.targets.items() if t.pinned}
+
+    def _neighbours(self) -> list[Pose] | None:
+        frames = [f for f in (self.previous_key(), self.next_key()) if f is not None]
+        return [self.keys[f] for f in frames] or None
+
+    def _full_fit(self, uv: dict, init: Pose) -> fit.PoseFit:
+        return fit.fit_pose(self.skeleton, self.camera, uv, init=init, neighbours=self._neighbours(),
+                            alternatives=True, pinned=self.branches or None)
+
+    # ------------------------------------------------------------------ recording
+    def _set_marks(self, targets: dict[str, Target], branches: dict[str, str], group: Hashable,
+                   pose: Pose | None = None) -> None:
+        """One undo step: the current frame's targets and branches (and pose) become these;
+        recorded on the key with ``auto_key`` (making it), else pending with the pose."""
+        self._checkpoint(group + (self.frame,), merge=False)
+        if pose is not None:
+            self.pose = pose
+        if not self.auto_key:
+            self._marks = (targets, branches)
+            self._pending_edit = True
+            return
+        if pose is not None or self.frame not in self.keys:
+            self.keys.set(self.frame, self.pose)
+        self.keys.set_targets(self.frame, targets)
+        self.keys.set_branches(self.frame, branches)
+        self._pending_edit = False
+        self._changed()
+
+    def _commit_marks(self) -> None:
+        """After the host recorded the current pose as the key: the pending marks go with it."""
+        if self._marks is not None:
+            self.keys.set_targets(self.frame, self._marks[0])
+            self.keys.set_branches(self.frame, self._marks[1])
+            self._marks = None
+
+    def _forget_marks(self) -> None:
+        """The frame or the keys were replaced: pending marks and a drag in progress go."""
+        self._marks = None
+        self._drag = None
