@@ -421,6 +421,9 @@ def _finite_keys(keys) -> str | None:
         pose = keys[f]
         if not (np.all(np.isfinite(pose.rotations)) and np.all(np.isfinite(pose.root_position))):
             return f"key {f} has non-finite values"
+        targets = getattr(keys, "targets", None)
+        if targets is not None and not all(np.isfinite(t.uv).all() for t in targets(f).values()):
+            return f"key {f} has non-finite targets"
     return None
 
 
@@ -473,6 +476,9 @@ def seeds(folder: str | os.PathLike) -> dict[str, list[Case]]:
         keys.set(f, Pose.from_euler(sk, sk.offsets[0] + rng.normal(0, 0.1, 3),
                                     rng.uniform(-0.8, 0.8, (len(sk), 3))))
     motion = keys.interpolate("slerp")
+    keys.set_target(13, "l_wrist", (320.5, 180.25))                 # version 2: targets and branches
+    keys.set_target(13, "skull_vertex_pt", (300.0, 20.0), pinned=False)
+    keys.set_branch(13, "l_elbow", "far")
 
     def written(name: str, save) -> Case:
         save(folder / name)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from humocap import KeyframeSet, Skeleton
+from humocap import FileFormatError, KeyframeSet, Skeleton, Target
 
 V1 = Path(__file__).parent / "data" / "keys-v1.humocap.json"
 
@@ -61,3 +61,145 @@ def test_a_version_1_file_saved_again_is_version_2_with_the_same_keys(tmp_path):
     assert json.loads(out.read_text(encoding="utf-8"))["version"] == 2
     back = KeyframeSet.load(out)
     assert back.frames == ks.frames and all(back[f] == ks[f] for f in ks.frames)
+
+
+# ----------------------------------------------------------------------------- version 2
+def with_targets() -> KeyframeSet:
+    ks = KeyframeSet.load(V1)
+    ks.set_target(10, "l_wrist", (301.25, 200.0))
+    ks.set_target(10, "skull_vertex_pt", (310.0, 0.1 + 0.2), pinned=False)   # 0.30000000000000004
+    ks.set_branch(10, "l_elbow", "far")
+    ks.set_branch(40, "r_knee", "near")
+    return ks
+
+
+def test_targets_and_branches_round_trip_exactly(tmp_path):
+    ks = with_targets()
+    path = tmp_path / "k.humocap.json"
+    ks.save(path)
+    back = KeyframeSet.load(path)
+    assert back.targets(10) == {"l_wrist": Target(301.25, 200.0),
+                                "skull_vertex_pt": Target(310.0, 0.30000000000000004, pinned=False)}
+    assert back.branches(10) == {"l_elbow": "far"} and back.branches(40) == {"r_knee": "near"}
+    assert back.targets(0) == {} and back.targets(40) == {}
+    assert all(back.same_key(f, ks) for f in ks.frames)
+    again = tmp_path / "again.humocap.json"
+    back.save(again)
+    assert again.read_bytes() == path.read_bytes()
+
+
+def test_the_file_has_targets_and_branches_on_the_key_line(tmp_path):
+    path = tmp_path / "k.humocap.json"
+    with_targets().save(path)
+    text = path.read_text(encoding="utf-8")
+    doc = json.loads(text)
+    assert doc["version"] == 2
+    k10 = doc["keys"][1]
+    assert k10["frame"] == 10
+    assert k10["targets"] == {"l_wrist": {"uv": [301.25, 200.0], "pinned": True},
+                              "skull_vertex_pt": {"uv": [310.0, 0.30000000000000004], "pinned": False}}
+    assert k10["branches"] == {"l_elbow": "far"}
+    assert "targets" not in doc["keys"][0] and "branches" not in doc["keys"][0]
+    line = next(x for x in text.splitlines() if x.lstrip().startswith('{"frame": 10,'))
+    assert '"targets": {"l_wrist"' in line and '"branches": {"l_elbow": "far"}' in line   # one line per key
+
+
+@pytest.fixture
+def doc(tmp_path):
+    path = tmp_path / "good.humocap.json"
+    with_targets().save(path)
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def load_error(tmp_path, doc) -> FileFormatError:
+    path = tmp_path / "bad.humocap.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(FileFormatError) as info:
+        KeyframeSet.load(path)
+    assert str(path) in str(info.value)
+    return info.value
+
+
+def _set(doc, path, value):
+    *parents, last = path
+    for p in parents:
+        doc = doc[p]
+    doc[last] = value
+
+
+T = ("keys", 1, "targets")
+B = ("keys", 1, "branches")
+
+
+@pytest.mark.parametrize("where, value, field, words", [
+    (T + ("l_wrst",), {"uv": [1, 2], "pinned": True}, "keys[1].targets.l_wrst",
+     "key at frame 10: unknown point 'l_wrst'"),
+    (T + ("l_wrist", "uv"), [1, 2, 3], "keys[1].targets.l_wrist.uv", "list of 2 pixel coordinates"),
+    (T + ("l_wrist", "uv"), [1, "2"], "keys[1].targets.l_wrist.uv[1]", "a number"),
+    (T + ("l_wrist", "uv"), [1, float("nan")], "keys[1].targets.l_wrist.uv[1]", "finite"),
+    (T + ("l_wrist", "uv"), [1, float("inf")], "keys[1].targets.l_wrist.uv[1]", "finite"),
+    (T + ("l_wrist", "uv"), [1, 10 ** 30], "keys[1].targets.l_wrist.uv[1]", "a number"),
+    (T + ("l_wrist", "pinned"), 1, "keys[1].targets.l_wrist.pinned", "expected true or false"),
+    (T + ("l_wrist",), [1, 2], "keys[1].targets.l_wrist", '{"uv": [u, v], "pinned": true/false}'),
+    (T + ("l_wrist",), {"uv": [1, 2]}, "keys[1].targets.l_wrist", "got the fields uv"),
+    (T + ("l_wrist",), {"uv": [1, 2], "pinned": True, "weight": 2}, "keys[1].targets.l_wrist",
+     "got the fields pinned, uv, weight"),
+    (T, [["l_wrist", 1, 2]], "keys[1].targets", "expected an object of point name"),
+    (B + ("l_elbw",), "near", "keys[1].branches.l_elbw", "'l_elbw' is not a limb; limbs are l_hip"),
+    (B + ("l_elbow",), "left", "keys[1].branches.l_elbow", "expected \"near\" or \"far\", got 'left'"),
+    (B + ("l_elbow",), None, "keys[1].branches.l_elbow", "expected \"near\" or \"far\", got null"),
+    (B, "near", "keys[1].branches", "expected an object of limb"),
+])
+def test_bad_targets_and_branches_name_the_file_and_the_field(tmp_path, doc, where, value, field, words):
+    _set(doc, where, value)
+    err = load_error(tmp_path, doc)
+    assert err.field == field, str(err)
+    assert words in str(err), str(err)
+
+
+def test_targets_in_a_version_1_file_are_refused(tmp_path, doc):
+    doc["version"] = 1
+    err = load_error(tmp_path, doc)
+    assert err.field == "keys[1].targets" and "new in format version 2" in str(err) and "says version 1" in str(err)
+    del doc["keys"][1]["targets"]
+    err = load_error(tmp_path, doc)
+    assert err.field == "keys[1].branches"
+
+
+def test_a_newer_version_is_refused_with_a_clear_error(tmp_path, doc):
+    doc["version"] = 3
+    err = load_error(tmp_path, doc)
+    assert err.field == "version" and "format version 3, written by a newer humocap" in str(err)
+    assert "reads versions up to 2" in str(err)
+
+
+def test_null_targets_mean_none(tmp_path, doc):
+    doc["keys"][0]["targets"] = None
+    doc["keys"][0]["branches"] = None
+    path = tmp_path / "k.humocap.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    assert KeyframeSet.load(path).targets(0) == {}
+
+
+def test_saving_checks_the_targets_like_loading(tmp_path):
+    ks = with_targets()
+    ks._targets[10] = {"l_wrist": Target(1, 2), "no_such_point": Target(1, 2)}   # forced past the API
+    with pytest.raises(FileFormatError, match="not saved.*unknown point 'no_such_point'"):
+        ks.save(tmp_path / "x.humocap.json")
+    assert not (tmp_path / "x.humocap.json").exists()
+
+
+def test_many_keys_with_targets_stream_and_load(tmp_path):
+    # more keys than one parse chunk (2048), every one with a target: the chunks' marks join
+    ks = KeyframeSet(Skeleton.humanoid(), 25.0, 5000)
+    rest = KeyframeSet.load(V1)[0]
+    for f in range(0, 5000, 2):
+        ks.set(f, rest)
+        ks.set_target(f, "l_wrist", (f / 10, 1.0))
+    ks.set_branch(4998, "l_knee", "far")
+    path = tmp_path / "many.humocap.json"
+    ks.save(path)
+    back = KeyframeSet.load(path)
+    assert back.targets(4000) == {"l_wrist": Target(400.0, 1.0)} and back.targets(4001) == {}
+    assert back.targets(4998) == {"l_wrist": Target(499.8, 1.0)} and back.branches(4998) == {"l_knee": "far"}
+    assert sum(1 for f in back.frames if back.targets(f)) == 2500
