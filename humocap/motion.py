@@ -416,10 +416,10 @@ class KeyframeSet(KeyTargets):
         self._keys = {self.check_frame(f, "keys.frame"): self._accept(p) for f, p in dict(self._keys).items()}
         targets, branches = dict(self._targets), dict(self._branches)
         self._targets, self._branches = {}, {}
-        for f, marks in targets.items():
-            self.set_targets(f, marks)
-        for f, marks in branches.items():
-            self.set_branches(f, marks)
+        for f, points in targets.items():
+            self.set_targets(f, points)
+        for f, limbs in branches.items():
+            self.set_branches(f, limbs)
 
     def __setattr__(self, name: str, value: object) -> None:
         if name == "n_frames":

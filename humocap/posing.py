@@ -132,7 +132,8 @@ class AssistedPosing:
 
     @property
     def last_fit(self) -> fit.PoseFit | None:
-        """The newest fit of the current frame (a drag's or :meth:`refit`'s), or None."""
+        """The newest fit (a drag's or :meth:`refit`'s) since the frame or the keys were last
+        replaced (moving, undo, redo, reload), or None."""
         f = self._fit
         return f[2] if f is not None and f[0] == self.frame else None
 
@@ -310,7 +311,7 @@ class AssistedPosing:
                             alternatives=True, pinned=self.branches or None)
 
     # ------------------------------------------------------------------ recording
-    def _set_marks(self, targets: dict[str, Target], branches: dict[str, str], group: Hashable,
+    def _set_marks(self, targets: dict[str, Target], branches: dict[str, str], group: tuple,
                    pose: Pose | None = None) -> None:
         """One undo step: the current frame's targets and branches (and pose) become these;
         recorded on the key with ``auto_key`` (making it), else pending with the pose."""
@@ -336,6 +337,8 @@ class AssistedPosing:
             self._marks = None
 
     def _forget_marks(self) -> None:
-        """The frame or the keys were replaced: pending marks and a drag in progress go."""
+        """The frame or the keys were replaced: pending marks, a drag in progress and the
+        last fit go."""
         self._marks = None
         self._drag = None
+        self._fit = None

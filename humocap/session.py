@@ -52,11 +52,11 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from .camera import Camera
 from .errors import HumocapError
 from .interpolation import METHODS, Method
 from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
-from .camera import Camera
 from .motion import KeyframeSet, KeySnapshot, Motion, Pose
 from .posing import AssistedPosing
 

@@ -99,18 +99,16 @@ def check_point(skeleton: Skeleton, point: object, where: str) -> str:
 
 
 def check_uv(uv: object, where: str) -> tuple[float, float]:
-    """``uv`` as two finite floats (a pair, or an array of shape (2,)), else an error naming ``where``."""
-    if isinstance(uv, (str, bytes, Mapping)) or not hasattr(uv, "__len__"):
+    """``uv`` as two finite floats (a list, tuple or array of two real numbers), else an
+    error naming ``where``."""
+    items: list | None = None
+    if isinstance(uv, np.ndarray) and uv.shape == (2,):
+        items = list(uv)
+    elif isinstance(uv, (list, tuple)) and len(uv) == 2:
+        items = list(uv)
+    if items is None or any(isinstance(x, (bool, np.bool_)) or not isinstance(x, numbers.Real) for x in items):
         raise HumocapError(f"{where}: expected a pair (u, v) of pixels, got {uv!r}")
-    try:
-        arr = np.asarray(uv)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.shape != (2,) or arr.dtype == np.bool_ or not (
-            np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)) \
-            or any(isinstance(x, (bool, np.bool_)) for x in uv):      # type: ignore[union-attr]
-        raise HumocapError(f"{where}: expected a pair (u, v) of pixels, got {uv!r}")
-    u, v = (float(x) for x in arr)
+    u, v = float(items[0]), float(items[1])
     if not (math.isfinite(u) and math.isfinite(v)):
         raise HumocapError(f"{where}: expected finite pixel coordinates, got ({u}, {v})")
     return u, v
@@ -139,7 +137,7 @@ def check_branch(skeleton: Skeleton, limb: object, side: object, where: str) -> 
                            f"{', '.join(limbs)}")
     if side is not None and side not in BRANCHES:
         raise HumocapError(f"{where}, limb {limb}: expected 'near', 'far' or None, got {side!r}")
-    return limb, side            # type: ignore[return-value]
+    return limb, side
 
 
 class KeyTargets:
@@ -273,17 +271,39 @@ class KeyTargets:
             return []
         if not isinstance(camera, Camera):
             raise HumocapError(f"camera: expected a humocap.camera.Camera, got {type(camera).__name__}")
+        frames = sorted(self._targets)
+        if not frames:
+            return []
+        names = self.skeleton.point_names
+        index = {n: i for i, n in enumerate(names)}
+        # every targeted key at once: one batched forward kinematics and projection
+        want = np.full((len(frames), len(names), 2), np.nan)
+        pinned = np.zeros((len(frames), len(names)), bool)
+        for k, f in enumerate(frames):
+            for p, t in self._targets[f].items():
+                want[k, index[p]] = t.uv
+                pinned[k, index[p]] = t.pinned
+        poses = [self._keys[f] for f in frames]
+        _, tf = forward_kinematics(self.skeleton, np.stack([q.root_position for q in poses]),
+                                   np.stack([q.rotations for q in poses]))
+        uv = camera.project(self.skeleton.point_positions(tf))                  # (K, P, 2), NaN behind
+        with np.errstate(invalid="ignore"):
+            d = np.linalg.norm(uv - want, axis=-1)
+        d = np.where(pinned & ~np.isfinite(d), np.inf, d)                       # no image: infinitely off
+        n = pinned.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rms = np.sqrt((np.where(pinned, d, 0.0) ** 2).sum(axis=1) / n)     # NaN without pinned
         out = []
-        for f in sorted(self._targets):
-            res = target_residuals(self.skeleton, camera, self._keys[f], self._targets[f])
-            if res.rms_px > limit:           # NaN (no pinned target) is never over
-                worst = res.worst(3)
-                n = int(res.pinned.sum())
-                out.append((f, worst[0][0],
-                            f"frame {f}: the pose is {res.rms_px:.1f} px RMS from its {n} pinned target"
-                            f"{'s' if n != 1 else ''} (more than {limit:g} px); worst: "
-                            + ", ".join(f"{p} {d:.1f} px" for p, d in worst)
-                            + ". Drag those points again, unpin a wrong target, or refit."))
+        for k in np.flatnonzero(rms > limit):                                   # NaN is never over
+            f = frames[k]
+            order = [int(i) for i in np.argsort(-np.where(pinned[k], d[k], -np.inf), kind="stable")[:3]
+                     if pinned[k, i]]
+            worst = ", ".join(f"{names[i]} {d[k, i]:.1f} px" for i in order)
+            m = int(n[k])
+            out.append((f, names[order[0]],
+                        f"frame {f}: the pose is {rms[k]:.1f} px RMS from its {m} pinned target"
+                        f"{'s' if m != 1 else ''} (more than {limit:g} px); worst: {worst}. "
+                        "Drag those points again, unpin a wrong target, or refit."))
         return out
 
     def _drop_marks(self, frame: int) -> None:
@@ -291,9 +311,10 @@ class KeyTargets:
         self._branches.pop(frame, None)
 
     def _move_marks(self, frame: int, to: int) -> None:
-        for store in (self._targets, self._branches):
-            if frame in store:
-                store[to] = store.pop(frame)
+        if frame in self._targets:
+            self._targets[to] = self._targets.pop(frame)
+        if frame in self._branches:
+            self._branches[to] = self._branches.pop(frame)
 
 
 def _checked_targets(skeleton: Skeleton, targets: Mapping[str, Any] | None, where: str) -> dict[str, Target]:
@@ -312,8 +333,8 @@ def _checked_branches(skeleton: Skeleton, branches: Mapping[str, str] | None, wh
         raise HumocapError(f"{where}: expected branches as a mapping of limb → 'near' or 'far', "
                            f"got {type(branches).__name__}")
     out = {}
-    for limb, side in branches.items():
-        limb, side = check_branch(skeleton, limb, side, where)
+    for name, value in branches.items():
+        limb, side = check_branch(skeleton, name, value, where)
         if side is None:
             raise HumocapError(f"{where}, limb {limb}: expected 'near' or 'far', got None")
         out[limb] = side

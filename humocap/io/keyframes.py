@@ -464,13 +464,14 @@ def _joined(parts: list[_Keys], nj: int) -> _Keys:
     if not parts:
         return _Keys(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nj, 4)), np.zeros((0, nj, 3)),
                      np.zeros(0, np.int64))
-    arrays = (np.concatenate(columns) for columns in zip(*(part[:-1] for part in parts)))
-    return _Keys(*arrays, tuple(m for part in parts for m in part.marks))
+    frames, roots, quats, euler, entered = (np.concatenate(columns) for columns in zip(*(p[:-1] for p in parts)))
+    return _Keys(frames, roots, quats, euler, entered, tuple(m for part in parts for m in part.marks))
 
 
 def _check_marks(r: _Reader, keys: _Keys, skeleton: Skeleton, version: int) -> _Keys:
     """The keys' targets and branches (version 2), every field checked: unknown points and
-    limbs, pixels that are not two finite numbers, ``pinned`` not true/false."""
+    limbs, pixels that are not two finite numbers, ``pinned`` not true/false.  One quick
+    pass of type checks; anything irregular goes to :func:`_mark_errors`, which names it."""
     if not keys.marks:
         return keys
     k0 = keys.marks[0][0]
@@ -478,46 +479,63 @@ def _check_marks(r: _Reader, keys: _Keys, skeleton: Skeleton, version: int) -> _
         field = "targets" if keys.marks[0][1] is not None else "branches"
         raise r.fail(f"keys[{k0}].{field}", f"per-key {field} are new in format version {TARGETS_VERSION}, "
                      f"but the file says version {version}")
-    points = skeleton.point_names
-    limbs = limb_names(skeleton)
+    points, limbs = frozenset(skeleton.point_names), frozenset(limb_names(skeleton))
+    numbers = (int, float)
     out = []
     for k, targets, branches in keys.marks:
-        w = f"keys[{k}]"
-        frame = int(keys.frames[k])
         checked: dict[str, Target] = {}
-        if targets is not None:
-            if not isinstance(targets, dict):
-                raise r.fail(f"{w}.targets", f"expected an object of point name → target, got {_kind(targets)}")
-            for name, t in targets.items():
-                f = f"{w}.targets.{name}"
-                if name not in points:
-                    raise r.fail(f, f"key at frame {frame}: unknown point {name!r}; a target names a joint or "
-                                 f"a site of the skeleton ({', '.join(points[:4])}, ..., {points[-1]})")
-                if not isinstance(t, dict) or set(t) != {"uv", "pinned"}:
-                    got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else _kind(t)
-                    raise r.fail(f, f'key at frame {frame}: expected {{"uv": [u, v], "pinned": true/false}}, '
-                                 f"got {got}")
-                u, v = r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")
-                if not isinstance(t["pinned"], bool):
-                    raise r.fail(f"{f}.pinned", f"key at frame {frame}: expected true or false, "
-                                 f"got {_kind(t['pinned'])}")
-                checked[name] = Target(float(u), float(v), t["pinned"])
         pinned: dict[str, str] = {}
-        if branches is not None:
-            if not isinstance(branches, dict):
-                raise r.fail(f"{w}.branches", f"expected an object of limb → \"near\" or \"far\", "
-                             f"got {_kind(branches)}")
-            for limb, side in branches.items():
-                if limb not in limbs:
-                    raise r.fail(f"{w}.branches.{limb}", f"key at frame {frame}: {limb!r} is not a limb; "
-                                 f"limbs are {', '.join(limbs)}")
-                if not isinstance(side, str) or side not in BRANCHES:
-                    got = repr(side) if isinstance(side, str) else _kind(side)
-                    raise r.fail(f"{w}.branches.{limb}", f'key at frame {frame}: expected "near" or "far", '
-                                 f"got {got}")
+        try:
+            for name, t in (targets.items() if targets is not None else ()):
+                uv, pin = t["uv"], t["pinned"]
+                if name not in points or len(t) != 2 or type(uv) is not list or len(uv) != 2 \
+                        or type(pin) is not bool or type(uv[0]) not in numbers or type(uv[1]) not in numbers \
+                        or _huge(uv[0]) or _huge(uv[1]):
+                    raise ValueError
+                checked[name] = Target(uv[0], uv[1], pin)    # checks that both are finite
+            for limb, side in (branches.items() if branches is not None else ()):
+                if limb not in limbs or type(side) is not str or side not in BRANCHES:
+                    raise ValueError
                 pinned[limb] = side
+        except (KeyError, TypeError, AttributeError, ValueError):      # HumocapError: not finite
+            _mark_errors(r, k, int(keys.frames[k]), targets, branches, skeleton)
         out.append((k, checked, pinned))
     return keys._replace(marks=tuple(out))
+
+
+def _mark_errors(r: _Reader, k: int, frame: int, targets: Any, branches: Any, skeleton: Skeleton) -> NoReturn:
+    """Raise the error of the first irregular target or branch of ``keys[k]``, naming its field."""
+    w = f"keys[{k}]"
+    points, limbs = skeleton.point_names, limb_names(skeleton)
+    if targets is not None:
+        if not isinstance(targets, dict):
+            raise r.fail(f"{w}.targets", f"expected an object of point name → target, got {_kind(targets)}")
+        for name, t in targets.items():
+            f = f"{w}.targets.{name}"
+            if name not in points:
+                raise r.fail(f, f"key at frame {frame}: unknown point {name!r}; a target names a joint or "
+                             f"a site of the skeleton ({', '.join(points[:4])}, ..., {points[-1]})")
+            if not isinstance(t, dict) or set(t) != {"uv", "pinned"}:
+                got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else _kind(t)
+                raise r.fail(f, f'key at frame {frame}: expected {{"uv": [u, v], "pinned": true/false}}, '
+                             f"got {got}")
+            r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")
+            if not isinstance(t["pinned"], bool):
+                raise r.fail(f"{f}.pinned", f"key at frame {frame}: expected true or false, "
+                             f"got {_kind(t['pinned'])}")
+    if branches is not None:
+        if not isinstance(branches, dict):
+            raise r.fail(f"{w}.branches", f"expected an object of limb → \"near\" or \"far\", "
+                         f"got {_kind(branches)}")
+        for limb, side in branches.items():
+            if limb not in limbs:
+                raise r.fail(f"{w}.branches.{limb}", f"key at frame {frame}: {limb!r} is not a limb; "
+                             f"limbs are {', '.join(limbs)}")
+            if not isinstance(side, str) or side not in BRANCHES:
+                got = repr(side) if isinstance(side, str) else _kind(side)
+                raise r.fail(f"{w}.branches.{limb}", f'key at frame {frame}: expected "near" or "far", '
+                             f"got {got}")
+    raise r.fail(f"{w}.targets", "the targets are not as expected")   # pragma: no cover - caught above
 
 
 def _check_keys(r: _Reader, keys: _Keys, skeleton: Skeleton, n_frames: int) -> _Keys:
