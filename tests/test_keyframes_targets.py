@@ -139,6 +139,8 @@ B = ("keys", 1, "branches")
     (T + ("l_wrist", "uv"), [1, float("nan")], "keys[1].targets.l_wrist.uv[1]", "finite"),
     (T + ("l_wrist", "uv"), [1, float("inf")], "keys[1].targets.l_wrist.uv[1]", "finite"),
     (T + ("l_wrist", "uv"), [1, 10 ** 30], "keys[1].targets.l_wrist.uv[1]", "a number"),
+    (T + ("l_wrist", "uv"), [1e10, 2], "keys[1].targets.l_wrist.uv[0]", "pixels within ±1e+09, got 1e+10"),
+    (T + ("l_wrist", "uv"), [1, 10 ** 20], "keys[1].targets.l_wrist.uv[1]", "a number"),   # orjson: a float
     (T + ("l_wrist", "pinned"), 1, "keys[1].targets.l_wrist.pinned", "expected true or false"),
     (T + ("l_wrist",), [1, 2], "keys[1].targets.l_wrist", '{"uv": [u, v], "pinned": true/false}'),
     (T + ("l_wrist",), {"uv": [1, 2]}, "keys[1].targets.l_wrist", "got the fields uv"),
@@ -203,3 +205,14 @@ def test_many_keys_with_targets_stream_and_load(tmp_path):
     assert back.targets(4000) == {"l_wrist": Target(400.0, 1.0)} and back.targets(4001) == {}
     assert back.targets(4998) == {"l_wrist": Target(499.8, 1.0)} and back.branches(4998) == {"l_knee": "far"}
     assert sum(1 for f in back.frames if back.targets(f)) == 2500
+
+
+@pytest.mark.parametrize("reader", ["orjson pieces", "standard scanner", "whole document"])
+def test_every_parser_reads_the_same_targets(monkeypatch, reader):
+    from humocap.io import keyframes as kio
+    ks = with_targets()
+    text = kio.dumps(ks)
+    if reader == "standard scanner":
+        monkeypatch.setattr(kio, "orjson", None)
+    back = kio.from_dict(json.loads(text)) if reader == "whole document" else kio.loads(text)
+    assert all(back.same_key(f, ks) for f in ks.frames) and back.targets(10) == ks.targets(10)

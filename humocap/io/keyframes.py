@@ -74,7 +74,7 @@ except ImportError:  # pragma: no cover - orjson is installed with humocap
     orjson = None  # type: ignore[assignment]
 
 from ..errors import FileFormatError, HumocapError
-from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose, frame_limit
+from ..motion import MAX_MOTION_BYTES, MAX_VALUE, KeyframeSet, Pose, frame_limit
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
 from ..targets import BRANCHES, Target, limb_names
@@ -495,14 +495,14 @@ def _check_marks(r: _Reader, keys: _Keys, skeleton: Skeleton, version: int) -> _
                 uv, pin = t["uv"], t["pinned"]
                 if name not in points or len(t) != 2 or type(uv) is not list or len(uv) != 2 \
                         or type(pin) is not bool or type(uv[0]) not in numbers or type(uv[1]) not in numbers \
-                        or _huge(uv[0]) or _huge(uv[1]):
+                        or not (abs(uv[0]) <= MAX_VALUE and abs(uv[1]) <= MAX_VALUE):   # also NaN, huge
                     raise ValueError
-                checked[name] = Target(uv[0], uv[1], pin)    # checks that both are finite
+                checked[name] = Target(uv[0], uv[1], pin)
             for limb, side in (branches.items() if branches is not None else ()):
                 if limb not in limbs or type(side) is not str or side not in BRANCHES:
                     raise ValueError
                 pinned[limb] = side
-        except (KeyError, TypeError, AttributeError, ValueError):      # HumocapError: not finite
+        except (KeyError, TypeError, AttributeError, ValueError):
             _mark_errors(r, k, int(keys.frames[k]), targets, branches, skeleton)
         out.append((k, checked, pinned))
     return keys._replace(marks=tuple(out))
@@ -524,7 +524,10 @@ def _mark_errors(r: _Reader, k: int, frame: int, targets: Any, branches: Any, sk
                 got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else _kind(t)
                 raise r.fail(f, f'key at frame {frame}: expected {{"uv": [u, v], "pinned": true/false}}, '
                              f"got {got}")
-            r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")
+            for i, x in enumerate(r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")):
+                if abs(x) > MAX_VALUE:                 # a huge whole number that orjson read as a float
+                    raise r.fail(f"{f}.uv[{i}]", f"key at frame {frame}: expected a number of pixels within "
+                                 f"±{MAX_VALUE:g}, got {x:g}")
             if not isinstance(t["pinned"], bool):
                 raise r.fail(f"{f}.pinned", f"key at frame {frame}: expected true or false, "
                              f"got {_kind(t['pinned'])}")
