@@ -86,8 +86,9 @@ class AssistedPosing:
         self._camera_memo: tuple[str, Camera] | None = None
         self._marks: tuple[dict[str, Target], dict[str, str]] | None = None   # pending (auto_key off)
         self._drag: _Drag | None = None
-        self._fit: tuple[int, Pose, fit.PoseFit] | None = None               # the last fit, its frame
-        self._alternatives: tuple[int, Pose, dict] | None = None
+        # the last fit and the ranked alternatives, with the frame, pose and targets they are of
+        self._fit: tuple[tuple, fit.PoseFit] | None = None
+        self._alternatives: tuple[tuple, dict] | None = None
 
     # ------------------------------------------------------------------ reading
     @property
@@ -135,7 +136,7 @@ class AssistedPosing:
         """The newest fit (a drag's or :meth:`refit`'s) since the frame or the keys were last
         replaced (moving, undo, redo, reload), or None."""
         f = self._fit
-        return f[2] if f is not None and f[0] == self.frame else None
+        return f[1] if f is not None and f[0][0] == self.frame else None
 
     def residuals(self) -> TargetResiduals:
         """How far the current pose projects from the current frame's targets: per point
@@ -149,16 +150,16 @@ class AssistedPosing:
         :class:`~humocap.fit.DepthAlternative`, best first (the last fit's when it made this
         pose, else ranked now with the neighbouring keys); ``{}`` without pinned targets."""
         with self._lock:
-            last = self._fit
-            if last is not None and last[0] == self.frame and last[1] is self.pose and last[2].alternatives:
-                return last[2].alternatives
-            cached = self._alternatives
-            if cached is not None and cached[0] == self.frame and cached[1] is self.pose:
-                return cached[2]
             uv = self._pinned_uv()
+            now = self._state(uv)
+            last, ranked = self._fit, self._alternatives
+            if last is not None and last[1].alternatives and _same_state(last[0], now):
+                return last[1].alternatives
+            if ranked is not None and _same_state(ranked[0], now):
+                return ranked[1]
             alts = {} if not uv else fit.depth_alternatives(
                 self.skeleton, self.camera, self.pose, uv, neighbours=self._neighbours())
-            self._alternatives = (self.frame, self.pose, alts)
+            self._alternatives = (now, alts)
             return alts
 
     # ------------------------------------------------------------------ targets
@@ -252,14 +253,14 @@ class AssistedPosing:
                 result = fit.fit_pose(self.skeleton, self.camera, uv_fit, init=d.start, flips="keep",
                                       tol=DRAG_TOL, max_iter=DRAG_MAX_ITER)
                 self.pose = result.pose
-                self._fit = (self.frame, result.pose, result)
+                self._fit = (self._state(uv_fit), result)
                 return result
             result = self._full_fit(uv_fit, d.start)
             self._drag = None
             targets = self.targets
             targets[name] = Target(u, v, True)
             self._set_marks(targets, self.branches, ("drag", name), pose=result.pose)
-            self._fit = (self.frame, result.pose, result)
+            self._fit = (self._state(uv_fit), result)
             return result
 
     def cancel_drag(self) -> None:
@@ -280,7 +281,7 @@ class AssistedPosing:
             self._drag = None
             result = self._full_fit(uv, self.pose)
             self._set_marks(self.targets, self.branches, ("refit",), pose=result.pose)
-            self._fit = (self.frame, result.pose, result)
+            self._fit = (self._state(uv), result)
             return result
 
     def flip(self, limb: str) -> Pose:
@@ -301,6 +302,10 @@ class AssistedPosing:
 
     def _pinned_uv(self) -> dict[str, tuple[float, float]]:
         return {p: t.uv for p, t in self.targets.items() if t.pinned}
+
+    def _state(self, uv: dict) -> tuple:
+        """What a fit or a ranking is of: the frame, the pose (by identity) and the targets."""
+        return self.frame, self.pose, uv
 
     def _neighbours(self) -> list[Pose] | None:
         frames = [f for f in (self.previous_key(), self.next_key()) if f is not None]
@@ -342,3 +347,7 @@ class AssistedPosing:
         self._marks = None
         self._drag = None
         self._fit = None
+
+
+def _same_state(a: tuple, b: tuple) -> bool:
+    return a[0] == b[0] and a[1] is b[1] and a[2] == b[2]

@@ -46,6 +46,23 @@ def test_the_limbs_are_the_joints_that_move_one_segment_with_one_end(sk):
                               "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist")
 
 
+@pytest.mark.parametrize("skeleton", ["humanoid", "no sites"])
+def test_the_limbs_are_those_the_solver_can_flip(sk, skeleton):
+    from humocap import fit
+    if skeleton == "no sites":
+        sk = Skeleton(sk.joint_names, sk.parents, sk.offsets, sk.euler_orders, sk.limits)
+    cam = Camera.default(640, 360)
+    pose = Pose(sk.offsets[0] + [0, 0, 0.5], Pose.rest(sk).rotations)
+    flippable = []
+    for name in sk.joint_names:
+        try:
+            fit.branch(sk, cam, pose, name)
+            flippable.append(name)
+        except HumocapError as exc:
+            assert "limb" in str(exc)
+    assert limb_names(sk) == tuple(flippable)
+
+
 # ----------------------------------------------------------------------------- on keys
 def test_targets_and_branches_are_set_read_and_cleared_per_key(ks):
     assert ks.targets(10) == {} and ks.branches(10) == {} and ks.targets(55) == {}

@@ -169,6 +169,9 @@ def test_alternatives_of_the_pose(scene):
     s.set_joint("r_knee", [30, 0, 0], degrees=True)              # another pose: ranked again
     again = s.alternatives()
     assert again is not alts and set(again) == set(alts) and s.alternatives() is again
+    s.set_target("l_knee", pixels(s.skeleton, s.pose)["l_knee"])  # another target: ranked again
+    third = s.alternatives()
+    assert third is not again and "l_hip" in third and "l_hip" not in again
 
 
 # ----------------------------------------------------------------------------- targets
