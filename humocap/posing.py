@@ -15,9 +15,9 @@ Conventions: targets, drags and residuals are in the pixels of the session's
   before the drag, on the same depth branches (``flips="keep"``, loose tolerance: the
   fast path).  Only :attr:`pose` changes: no key, no undo step, no autosave yet.
 * ``drag(point, uv, final=True)`` on release: the point's target is set (pinned) on the
-  key, the key is made by the auto-key rules, and the pose is refitted with the
-  neighbouring keys deciding the depth branches, the key's pinned branches kept and the
-  alternatives ranked.  The whole drag is one undo step.
+  key, the key is made by the auto-key rules, and the pose is refitted from the pose at
+  the release with the neighbouring keys deciding the depth branches, the key's pinned
+  branches kept and the alternatives ranked.  The whole drag is one undo step.
 
 With ``auto_key`` off, target and branch edits stay pending with the pose until
 ``set_key`` (moving to another frame discards them), as pose edits do.
@@ -78,6 +78,10 @@ class AssistedPosing:
         def _checkpoint(self, group: Hashable, merge: bool) -> None: ...
 
         def _changed(self) -> None: ...
+
+    def _end_drag(self) -> None:
+        """Another edit: a drag not released yet ends (its next move starts a new one)."""
+        self._drag = None
 
     def _init_posing(self, camera: Camera | None) -> None:
         if camera is not None and not isinstance(camera, Camera):
@@ -255,7 +259,9 @@ class AssistedPosing:
                 self.pose = result.pose
                 self._fit = (self._state(uv_fit), result)
                 return result
-            result = self._full_fit(uv_fit, d.start)
+            # from the pose at the release (the last move's fit, held towards the start): 2-3x
+            # faster than from the start, and what the user saw
+            result = self._full_fit(uv_fit, self.pose)
             self._drag = None
             targets = self.targets
             targets[name] = Target(u, v, True)

@@ -421,6 +421,7 @@ class PoseSession(AssistedPosing):
             self._record()
 
     def _edit(self, pose: Pose, group: Hashable, merge: bool = True) -> Pose:
+        self._end_drag()
         self._checkpoint(group + (self.frame,), merge=merge)
         self.pose = pose
         if self.auto_key:

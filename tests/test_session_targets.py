@@ -100,15 +100,24 @@ def test_each_drag_starts_from_the_pose_before_it(scene, monkeypatch):
     real = fit.fit_pose
 
     def spy(*args, **kwargs):
-        seen.append((kwargs["init"], kwargs.get("flips", "auto"), kwargs.get("tol"), kwargs.get("neighbours")))
-        return real(*args, **kwargs)
+        result = real(*args, **kwargs)
+        seen.append((kwargs["init"], kwargs.get("flips", "auto"), kwargs.get("tol"), kwargs.get("neighbours"),
+                     result.pose))
+        return result
 
     monkeypatch.setattr(fit, "fit_pose", spy)
     drag_to(s, "r_knee", true_uv["r_knee"], steps=2)
-    assert [init is start for init, *_ in seen] == [True, True, True]
-    assert [(flips, tol) for _, flips, tol, _ in seen[:2]] == [("keep", 1e-3), ("keep", 1e-3)]
-    init, flips, tol, neighbours = seen[2]                      # the release: neighbours decide
-    assert flips == "auto" and tol is None and [n is s.keys[f] for n, f in zip(neighbours, (0, 59))] == [True, True]
+    assert [init is start for init, *_ in seen[:2]] == [True, True]       # every move: from the start
+    assert [(flips, tol) for _, flips, tol, _, _ in seen[:2]] == [("keep", 1e-3), ("keep", 1e-3)]
+    init, flips, tol, neighbours, _ = seen[2]          # the release: from the last move's pose
+    assert init is seen[1][4] and flips == "auto" and tol is None
+    assert [n is s.keys[f] for n, f in zip(neighbours, (0, 59))] == [True, True]     # neighbours decide
+    s.drag("l_knee", true_uv["l_knee"])
+    s.set_joint("l_elbow", [-20, 0, 0], degrees=True)   # another edit ends the drag that was not released
+    assert s.dragging is None
+    edited = s.pose
+    s.drag("l_knee", true_uv["l_knee"])
+    assert seen[-1][0] is edited                        # a new drag, from the edited pose
 
 
 def test_undo_and_redo_step_over_whole_drags(scene):
