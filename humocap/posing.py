@@ -79,6 +79,8 @@ class AssistedPosing:
 
         def _changed(self) -> None: ...
 
+    _drag: _Drag | None
+
     def _end_drag(self) -> None:
         """Another edit: a drag not released yet ends (its next move starts a new one)."""
         self._drag = None
@@ -89,7 +91,7 @@ class AssistedPosing:
         self._default_camera = camera
         self._camera_memo: tuple[str, Camera] | None = None
         self._marks: tuple[dict[str, Target], dict[str, str]] | None = None   # pending (auto_key off)
-        self._drag: _Drag | None = None
+        self._drag = None
         # the last fit and the ranked alternatives, with the frame, pose and targets they are of
         self._fit: tuple[tuple, fit.PoseFit] | None = None
         self._alternatives: tuple[tuple, dict] | None = None

@@ -294,7 +294,7 @@ class KeyTargets:
         with np.errstate(invalid="ignore", divide="ignore"):
             rms = np.sqrt((np.where(pinned, d, 0.0) ** 2).sum(axis=1) / n)     # NaN without pinned
         out = []
-        for k in np.flatnonzero(rms > limit):                                   # NaN is never over
+        for k in np.flatnonzero(rms > limit).tolist():                          # NaN is never over
             f = frames[k]
             order = [int(i) for i in np.argsort(-np.where(pinned[k], d[k], -np.inf), kind="stable")[:3]
                      if pinned[k, i]]
