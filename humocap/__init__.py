@@ -6,7 +6,9 @@ rendering and widgets live in their own modules and load only when used, so
 
 Conventions are documented once, in :mod:`humocap.rotations` (quaternions (w, x, y, z),
 active, radians, intrinsic Euler orders), :mod:`humocap.skeleton` (metres, +Y up,
-facing +Z, left +X) and :mod:`humocap.motion` (0-based frame indices, time = frame / fps).
+facing +Z, left +X) and :mod:`humocap.motion` (0-based frame indices, time = frame / fps);
+a key's 2D targets (:class:`Target`) are in the pixels of the key file's camera at the
+video's full size (:mod:`humocap.targets`).
 """
 
 from . import interpolation, rotations
