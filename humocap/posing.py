@@ -36,12 +36,16 @@ from .errors import HumocapError
 from .motion import KeyframeSet, Pose
 from .targets import Target, TargetResiduals, check_branch, check_point, check_uv, target_residuals
 
-__all__ = ["AssistedPosing", "DRAG_TOL", "DRAG_MAX_ITER"]
+__all__ = ["AssistedPosing", "DRAG_TOL", "DRAG_MAX_ITER", "RESTART_PX", "RESTART_TARGETS"]
 
 #: Relative cost decrease at which a fit during a drag stops (the fast path).
 DRAG_TOL = 1e-3
 #: Solver iterations per stage of a fit during a drag.
 DRAG_MAX_ITER = 30
+#: A release whose fit stays further than this from its targets (RMS px), with at least
+#: RESTART_TARGETS of them, is fitted again from the default start, and the closer fit kept.
+RESTART_PX = 3.0
+RESTART_TARGETS = 6
 
 
 @dataclass(frozen=True)
@@ -320,8 +324,17 @@ class AssistedPosing:
         return [self.keys[f] for f in frames] or None
 
     def _full_fit(self, uv: dict, init: Pose) -> fit.PoseFit:
-        return fit.fit_pose(self.skeleton, self.camera, uv, init=init, neighbours=self._neighbours(),
-                            alternatives=True, pinned=self.branches or None)
+        neighbours, pinned = self._neighbours(), self.branches or None
+        result = fit.fit_pose(self.skeleton, self.camera, uv, init=init, neighbours=neighbours,
+                              alternatives=True, pinned=pinned)
+        if result.rms_px > RESTART_PX and len(uv) >= RESTART_TARGETS:
+            # stuck in a local minimum that the user's start led into: also fit from the
+            # default start (the rest pose at several headings) and keep the closer fit
+            fresh = fit.fit_pose(self.skeleton, self.camera, uv, neighbours=neighbours,
+                                 alternatives=True, pinned=pinned)
+            if fresh.rms_px < result.rms_px:
+                result = fresh
+        return result
 
     # ------------------------------------------------------------------ recording
     def _set_marks(self, targets: dict[str, Target], branches: dict[str, str], group: tuple,

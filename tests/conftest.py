@@ -173,3 +173,14 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config: pytest.Config)
             + ".", ""] + table
     results.write_results_section(Path(path), TIMES_SECTION, body)
     terminalreporter.write_line(f"wrote {TIMES_SECTION!r} to {path}")
+
+
+def opencv_projection(camera, points) -> np.ndarray:
+    """Pixels of world points by OpenCV's own pinhole model (no distortion): the reference
+    that humocap's ``Camera.project`` is checked against."""
+    import cv2
+
+    rvec, _ = cv2.Rodrigues(np.asarray(camera.rotation))
+    uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec,
+                              np.asarray(camera.translation, np.float64), camera.intrinsic_matrix, None)
+    return uv.reshape(-1, 2)

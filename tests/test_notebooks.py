@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import assert_quat_equal
+from conftest import assert_quat_equal, opencv_projection
 from notebook_run import NOTEBOOKS, execute_notebook
 from pytest import approx
 from scipy.spatial.transform import Rotation
@@ -42,7 +42,7 @@ def posing() -> str:
 
 def test_every_notebook_is_tested():
     tested = {"00_quickstart.ipynb", "01_pose_a_video.ipynb", "02_interpolation_methods.ipynb",
-              "03_keyframe_study.ipynb"}
+              "03_keyframe_study.ipynb", "04_assisted_posing.ipynb"}
     assert {p.name for p in NOTEBOOKS.glob("*.ipynb")} <= tested
 
 
@@ -135,3 +135,31 @@ def test_posing_notebook_suggests_key_frames_on_the_real_clip(posing, shared_dat
     assert {"camera_start", "camera_stop"} <= kinds
     listed = re.search(r"go to: \[(.*)\] \.\.\.", posing).group(1)    # the editor's jump list
     assert re.findall(r"◆ +(\d+) ·", listed) == [str(f) for f in frames[:4]]
+
+
+# ----------------------------------------------------------------------------- notebook 04
+def test_assisted_posing_notebook_poses_the_street_frame_by_drags(shared_data, tmp_path):
+    """Notebook 04 drags a dozen points of a street-clip frame onto its MediaPipe landmarks.
+    The saved key is checked here, from the file, through OpenCV's projection and the
+    landmarks read here: every landmark (dragged or not) within 6 px on average."""
+    import json
+
+    from humocap.fit.landmarks import targets_from_mediapipe
+
+    with execute_notebook("04_assisted_posing.ipynb") as run:
+        frame, dragged, moved, path = run.values("FRAME", "dragged", "moved", "str(keys_path.resolve())")
+        assert not [e for e in run.stderr if "Error" in e or "Traceback" in e], run.stderr
+    assert 12 <= len(dragged) <= 16
+    assert moved < 1e-6                                  # a flip keeps every joint's pixels
+    keys = humocap.KeyframeSet.load(path)
+    assert set(keys.targets(frame)) == set(dragged)
+    camera = humocap.camera.Camera.from_dict(keys.camera)
+    marks = json.loads((shared_data / "video" / "openpose_examples_media_video_mediapipe.json").read_text())
+    user = targets_from_mediapipe(marks["landmark_names"], marks["frames"][frame], camera=camera)
+    sk = keys.skeleton
+    pose = keys[frame]
+    _, transforms = humocap.forward_kinematics(sk, pose.root_position, pose.rotations)
+    uv = opencv_projection(camera, sk.point_positions(transforms))
+    index = {n: i for i, n in enumerate(sk.point_names)}
+    error = [np.hypot(*(uv[index[p]] - np.asarray(t))) for p, t in user.items()]
+    assert len(error) >= 16 and np.mean(error) <= 6.0, sorted(zip(error, user))[-4:]

@@ -19,6 +19,7 @@ import time
 import cv2
 import numpy as np
 import pytest
+from conftest import opencv_projection
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -69,14 +70,6 @@ def walk() -> Motion:
 @pytest.fixture(scope="module")
 def camera() -> Camera:
     return Camera.default(*SIZE)
-
-
-def opencv_projection(camera: Camera, points: np.ndarray) -> np.ndarray:
-    """Pixels of world points by OpenCV's own pinhole model (no distortion)."""
-    rvec, _ = cv2.Rodrigues(np.asarray(camera.rotation))
-    uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec,
-                              np.asarray(camera.translation, np.float64), camera.intrinsic_matrix, None)
-    return uv.reshape(-1, 2)
 
 
 def decoded(path) -> tuple[list[np.ndarray], float, tuple[int, int]]:
