@@ -500,7 +500,8 @@ class KeyframeSet(KeyTargets):
         shared, not copied).  :meth:`restore` brings it back."""
         return KeySnapshot(tuple(sorted(self._keys.items(), key=lambda kv: kv[0])), self.n_frames,
                            None if self.camera is None else copy.deepcopy(self.camera),
-                           tuple(sorted(self._targets.items())), tuple(sorted(self._branches.items())))
+                           tuple(sorted(self._targets.items())), tuple(sorted(self._branches.items())),
+                           self.skeleton)
 
     def restore(self, snapshot: KeySnapshot) -> None:
         """Make the keys (and camera) those of ``snapshot`` (from :meth:`snapshot`)."""
@@ -508,6 +509,9 @@ class KeyframeSet(KeyTargets):
             raise HumocapError(f"snapshot: expected a KeySnapshot from KeyframeSet.snapshot(), "
                                f"got {type(snapshot).__name__}")
         n = len(self.skeleton)
+        if snapshot.skeleton is not None and snapshot.skeleton.joint_names != self.skeleton.joint_names:
+            raise HumocapError("snapshot: its skeleton has other joints than this KeyframeSet's; "
+                               "it is not a snapshot of this KeyframeSet")
         bad = [f for f, p in snapshot.keys if p.rotations.shape[0] != n]
         if bad:
             raise HumocapError(f"snapshot: its poses at frames {bad[:5]} have another number of joints than "
@@ -527,6 +531,8 @@ class KeyframeSet(KeyTargets):
         self._targets = dict(snapshot.targets)
         self._branches = dict(snapshot.branches)
         self.camera = None if snapshot.camera is None else copy.deepcopy(snapshot.camera)
+        if snapshot.skeleton is not None:           # its size (the subject's height, segment lengths)
+            self.skeleton = snapshot.skeleton
 
     @classmethod
     def from_motion(cls, motion: Motion, key_frames: npt.ArrayLike, **fields) -> KeyframeSet:
@@ -722,15 +728,16 @@ def _between(a: int, b: int) -> str:
 @dataclass(frozen=True, eq=False)
 class KeySnapshot:
     """The keys of a :class:`KeyframeSet` at one moment (:meth:`KeyframeSet.snapshot`):
-    ``keys`` as ``(frame, Pose)`` pairs in frame order, the frame count, the camera, and
-    the keys' ``targets`` and ``branches`` as ``(frame, dict)`` pairs (dicts not to be
-    changed: they are shared with the set)."""
+    ``keys`` as ``(frame, Pose)`` pairs in frame order, the frame count, the camera, the
+    keys' ``targets`` and ``branches`` as ``(frame, dict)`` pairs (dicts not to be
+    changed: they are shared with the set), and the skeleton (its size: the same joints)."""
 
     keys: tuple[tuple[int, Pose], ...]
     n_frames: int
     camera: dict | None = None
     targets: tuple[tuple[int, dict[str, Target]], ...] = ()
     branches: tuple[tuple[int, dict[str, str]], ...] = ()
+    skeleton: Skeleton | None = None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, KeySnapshot):

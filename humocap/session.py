@@ -59,6 +59,7 @@ from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
 from .motion import KeyframeSet, KeySnapshot, Motion, Pose
 from .posing import AssistedPosing
+from .skeleton import Skeleton
 
 __all__ = ["PoseSession", "Merge", "WriteConflict"]
 
@@ -409,6 +410,22 @@ class PoseSession(AssistedPosing):
             self._checkpoint(("camera",), merge=True)
             self.keys.camera = None if camera is None else dict(camera)
         self.metadata_changed()
+
+    def set_skeleton(self, skeleton) -> None:
+        """Make the subject's size ``skeleton`` (the same joints, other lengths: e.g.
+        ``skeleton.resized(height=1.62)`` or :func:`humocap.sizing.with_segment_scales`):
+        every key keeps its angles, the model changes size; undoable (a run of size
+        changes, e.g. a slider drag, is one step) and saved with the keys."""
+        with self._lock:
+            if not isinstance(skeleton, Skeleton) or skeleton.joint_names != self.skeleton.joint_names:
+                raise HumocapError("skeleton: expected a Skeleton with the same joints as the keys' "
+                                   f"({len(self.skeleton)} joints: {', '.join(self.skeleton.joint_names[:4])}, ...)")
+            if skeleton == self.keys.skeleton:
+                return
+            self._checkpoint(("skeleton",), merge=True)
+            self.keys.skeleton = skeleton
+            self._forget_marks()                  # fits and rankings were of the old size
+            self._changed()
 
     def copy_previous_key(self) -> None:
         """Copy the nearest earlier key's pose to the current frame (as a key)."""

@@ -336,3 +336,33 @@ def test_the_session_needs_a_camera(scene):
     assert s2.camera == CAMERA
     with pytest.raises(HumocapError, match="camera: expected a humocap.camera.Camera"):
         PoseSession(keys, autosave=False, camera=CAMERA.to_dict())
+
+
+# ----------------------------------------------------------------------------- the subject's size
+def test_the_subject_s_size_is_an_undoable_saved_edit_that_keeps_every_key_s_angles(tmp_path):
+    from humocap.sizing import with_segment_scales
+
+    sk = Skeleton.humanoid(1.75)
+    keys = KeyframeSet(sk, 25, 50)
+    pose = Pose.from_euler(sk, [0.1, 0.9, 0.2], np.radians(np.full((len(sk), 3), 10.0)))
+    keys.set(10, pose)
+    path = tmp_path / "size.humocap.json"
+    session = PoseSession(keys, path, camera=Camera.default(640, 360))
+    session.go_to(10)
+    hand = session.skeleton.point_names.index("l_wrist")
+    before = forward_kinematics(sk, pose.root_position, pose.rotations)[0][hand]
+    small = sk.resized(height=1.55)
+    session.set_skeleton(small)
+    session.set_skeleton(with_segment_scales(small, {"l_elbow": 1.1}))    # one run of size edits
+    assert session.skeleton.height != sk.height and np.array_equal(session.keys[10].rotations, pose.rotations)
+    after = forward_kinematics(session.skeleton, pose.root_position, pose.rotations)[0][hand]
+    assert np.linalg.norm(after - before) > 0.01                          # the model changed size
+    session.save()
+    assert KeyframeSet.load(path).skeleton == session.skeleton             # saved with the keys
+    session.undo()                                                         # the whole run, one step
+    assert session.skeleton == sk and np.array_equal(session.keys[10].rotations, pose.rotations)
+    session.redo()
+    assert session.skeleton.height == pytest.approx(with_segment_scales(small, {"l_elbow": 1.1}).height)
+    with pytest.raises(HumocapError, match="same joints"):
+        session.set_skeleton("tall")
+    session.close()
