@@ -478,6 +478,7 @@ class FrameCanvas(anywidget.AnyWidget):
                          keymap=[[key, command] for key, command, _, _ in SHORTCUTS], **kwargs)
         self._callbacks: dict[str, list[Callable]] = {"drag": [], "click": [], "action": [], "key": []}
         self._names: tuple[str, ...] = ()
+        self.drag_seq = -1               # the last drag message handled (its "seq")
         self.on_msg(lambda _w, content, _buffers: self.handle_message(content))
 
     # ------------------------------------------------------------------ kernel → browser
@@ -570,6 +571,8 @@ class FrameCanvas(anywidget.AnyWidget):
         except HumocapError as exc:
             log.warning("FrameCanvas: ignored a message from the browser: %s", exc)
             return
+        if seq is not None:
+            self.drag_seq = seq
         try:
             if self.enabled:
                 for callback in list(self._callbacks[kind]):

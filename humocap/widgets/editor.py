@@ -32,6 +32,7 @@ import os
 import threading
 import time
 import warnings
+import weakref
 from collections.abc import Callable
 from html import escape
 from pathlib import Path
@@ -54,6 +55,8 @@ from ..overlay import draw_pose, encode_jpeg, export_overlay
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
+from .canvas import FrameCanvas
+from .handles import Handles
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
 
@@ -68,6 +71,15 @@ JOINT_GROUPS = {
 }
 
 VIEWS = ("mesh", "skeleton", "video")
+
+#: What a closed editor says over its frame.
+CLOSED_NOTICE = "closed: run the cell again"
+#: ... and one that a newer editor on the same key file replaced.
+REPLACED_NOTICE = "closed: a newer editor opened this key file (run this cell again to edit here)"
+
+# The open editor of each key file (by resolved path): a new editor on the file closes it.
+_OPEN_EDITORS: dict[str, weakref.ref] = {}
+_OPEN_LOCK = threading.Lock()
 
 
 def _groups(skeleton: Skeleton) -> dict[str, list[str]]:
@@ -128,12 +140,17 @@ class PoseEditor:
     def __init__(self, video: str | os.PathLike | VideoSource, keys_path: str | os.PathLike,
                  skeleton: Skeleton | None = None, *, camera: Camera | None = None,
                  max_width: int = 1280, auto_key: bool = True, jpeg_quality: int = 85):
+        self.keys_path = Path(keys_path)
+        self._closed = False
+        self._ready = False
+        # an editor still open on this key file (a notebook cell run again) saves and closes
+        # first: this one then reads what it saved, and the old one says it is closed
+        self._take_over_key_file()
         # a small exact-frame cache: scrubbing is served by the proxy (memory budget)
         self.video = video if isinstance(video, VideoSource) else VideoSource(video, cache_mb=32,
                                                                                proxy_quality=80)
         # a fast intra-frame copy for scrubbing long-GOP video, built in the background
         self.video.start_proxy(on_progress=self._on_proxy_progress)
-        self.keys_path = Path(keys_path)
         self.notice = ""
         self._camera_memo = None
         keys, stamp = self._open_keys(skeleton, camera)
@@ -162,6 +179,7 @@ class PoseEditor:
         self._jump_lock = threading.RLock()
         self._view_lock = threading.Lock()
         self._restore_suggestions(state.get("suggested"))
+        self._handles = Handles(self)
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
         from ..render import HumanoidScene  # PyVista: loaded with the first editor
@@ -172,6 +190,20 @@ class PoseEditor:
         self._ready = True
 
     # ------------------------------------------------------------------ set-up
+    def _take_over_key_file(self) -> None:
+        key = os.path.realpath(self.keys_path)
+        with _OPEN_LOCK:
+            ref = _OPEN_EDITORS.get(key)
+            old = ref() if ref is not None else None
+            _OPEN_EDITORS[key] = weakref.ref(self)
+        if old is not None and old is not self and not old.closed:
+            old.close(notice=REPLACED_NOTICE)
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` ran (the editor then ignores input and says so)."""
+        return self._closed
+
     def _open_keys(self, skeleton: Skeleton | None, camera: Camera | None) -> tuple[KeyframeSet, FileStamp | None]:
         ref = {"path": str(self.video.path), "fingerprint": self.video.fingerprint}
         if self.keys_path.exists():
@@ -226,10 +258,15 @@ class PoseEditor:
         sk = self.skeleton
         n = len(self.video)
         wide = W.Layout(width="100%")
-        self.image = W.Image(format="jpeg", layout=W.Layout(width=f"{self._display_size[0]}px",
-                                                            max_width="100%"))
+        dw, dh = self._display_size
+        self.image = FrameCanvas(dw, dh, max_width=dw)
+        self.image.on_drag(self._on_drag)
+        self.image.on_click(self._on_click)
+        self.image.on_action(lambda action, point: self._on_action(action, point))
+        self.image.on_key(self._on_command)
+        self.image.observe(lambda ch: self._on_selected(ch["new"]), "selected")
         self.frame_slider = W.IntSlider(0, 0, n - 1, description="frame", continuous_update=True,
-                                        layout=W.Layout(width="60%"))
+                                        layout=W.Layout(flex="1 1 auto", min_width="180px"))
         self.play = W.Play(value=0, min=0, max=n - 1, interval=max(10, int(1000 / self.video.fps)),
                            description="play")
         W.jslink((self.play, "value"), (self.frame_slider, "value"))
@@ -244,28 +281,29 @@ class PoseEditor:
 
         self.buttons: dict[str, W.Button] = {}
         nav = W.HBox([self.play,
-                      button("previous_key", "", "step-backward", "previous key", self._previous_key),
+                      button("previous_key", "", "step-backward", "previous key (Shift+← on the frame)",
+                             self._previous_key),
                       self.frame_slider,
-                      button("next_key", "", "step-forward", "next key", self._next_key),
-                      self.frame_label])
+                      button("next_key", "", "step-forward", "next key (Shift+→ on the frame)", self._next_key),
+                      self.frame_label], layout=W.Layout(width="100%", flex_flow="row wrap"))
         keys_row = W.HBox([
-            button("set_key", "Set key", "key", "record the pose as this frame's key", self.session.set_key),
+            button("set_key", "Set key", "key", "record the pose as this frame's key (K)", self.session.set_key),
             button("delete_key", "Delete key", "trash", "delete this frame's key", self.session.delete_key),
             button("copy_previous", "Copy previous key", "copy", "copy the previous key here",
                    self.session.copy_previous_key),
-            button("reset_joint", "Reset joint", "undo", "the selected joint back to rest",
-                   lambda: self.session.reset_joint(self.joint_picker.value)),
-            button("undo", "Undo", "rotate-left", "undo", self.session.undo),
-            button("redo", "Redo", "rotate-right", "redo", self.session.redo),
-        ])
+            button("reset_joint", "Reset joint", "undo", "the joint last touched (slider, handle or the joint "
+                   "list) back to rest", self._reset_joint),
+            button("undo", "Undo", "rotate-left", "undo (Ctrl+Z)", self.session.undo),
+            button("redo", "Redo", "rotate-right", "redo (Ctrl+Shift+Z)", self.session.redo),
+        ], layout=W.Layout(flex_flow="row wrap"))
         method = state.get("method", "slerp")
         self.method_picker = W.Dropdown(options=list(METHODS), value=method if method in METHODS else "slerp",
-                                        description="between keys")
+                                        description="between keys", style={"description_width": "initial"})
         view = state.get("view", "mesh")
         self.view_picker = W.ToggleButtons(options=list(VIEWS), value=view if view in VIEWS else "mesh",
-                                           description="view")
+                                           description="view", style={"button_width": "70px"})
         self.opacity = W.FloatSlider(float(state.get("opacity", 0.8)), min=0.0, max=1.0, step=0.05,
-                                     description="model opacity")
+                                     description="model opacity", style={"description_width": "initial"})
         cam = self.camera
         self.focal = W.FloatSlider(cam.focal, min=cam.focal * 0.25, max=cam.focal * 4, step=cam.focal / 200,
                                    description="focal (px)", readout_format=".0f")
@@ -279,45 +317,51 @@ class PoseEditor:
                            "find where the motion starts or stops and where the camera moves "
                            "(optical flow over the whole video, in the background)",
                            self.find_video_keys)
+        assist = self._handles.build_controls(button)
 
         groups = _groups(sk)
         self.sliders: dict[str, W.FloatSlider] = {}
         boxes = []
+        slider_layout = W.Layout(width="100%")
         for joints in groups.values():
             rows = []
             for name in joints:
                 j = sk.index(name)
                 order = sk.euler_orders[j]
-                row = []
                 if j == 0:
                     for axis, v in zip("xyz", sk.offsets[0]):
                         s = W.FloatSlider(float(v), min=float(v) - 5, max=float(v) + 5, step=0.005,
                                           description=f"body {axis} (m)", readout_format=".3f",
-                                          continuous_update=True)
+                                          continuous_update=True, layout=slider_layout,
+                                          style={"description_width": "110px"})
                         s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
                                   "value")
                         self.sliders[f"{name}.t{axis}"] = s
-                        row.append(s)
+                        rows.append(s)
                 for k, axis in enumerate(order.lower()):
                     lo, hi = np.degrees(sk.limits[j, k])
                     lo = max(lo, -360.0) if np.isfinite(lo) else -360.0
                     hi = min(hi, 360.0) if np.isfinite(hi) else 360.0
                     s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
-                                      readout_format=".1f", continuous_update=True,
+                                      readout_format=".1f", continuous_update=True, layout=slider_layout,
                                       style={"description_width": "110px"})
                     s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
                               "value")
                     self.sliders[f"{name}.{axis}"] = s
-                    row.append(s)
-                rows.append(W.HBox(row) if j else W.VBox([W.HBox(row[:3]), W.HBox(row[3:])]))
-            boxes.append(W.VBox(rows))
-        self.groups = W.Accordion(children=boxes, titles=tuple(groups), selected_index=0)
+                    rows.append(s)
+            boxes.append(W.VBox(rows, layout=wide))
+        # one collapsible box per group, so that several can be open at once
+        self.group_boxes = {title: W.Accordion(children=[box], titles=(title,), selected_index=None)
+                            for title, box in zip(groups, boxes)}
+        self.groups = W.VBox(list(self.group_boxes.values()), layout=wide)
         joint = state.get("joint", "HumanoidRoot")
         self.joint_picker = W.Dropdown(options=list(sk.joint_names),
                                        value=joint if joint in sk.joint_names else sk.joint_names[0],
                                        description="joint")
-        self._group_of = {j: i for i, js in enumerate(groups.values()) for j in js}
-        self.groups.selected_index = self._group_of.get(self.joint_picker.value, 0)
+        self._group_of = {j: title for title, js in groups.items() for j in js}
+        self._touched = self.joint_picker.value                            # what "Reset joint" resets
+        self._open_group(self._group_of.get(sk.joint_names[0]))
+        self._open_group(self._group_of.get(self.joint_picker.value))
         self._shown = {key: sl.value for key, sl in self.sliders.items()}   # what the kernel last set
 
         self.frame_slider.observe(lambda ch: self._on_frame(ch["new"]), "value")
@@ -338,12 +382,23 @@ class PoseEditor:
                    "keys from both; on a frame both changed, yours", lambda: self._merge()),
             button("save_as", "Save mine as a copy", "save", "write your keys to NAME.mine.humocap.json and "
                    "go on there", lambda: self._save_mine_as()),
-        ], layout=W.Layout(display="none"))
-        options = W.HBox([self.method_picker, self.view_picker])
-        look = W.HBox([self.opacity, self.focal, self.auto_key])
-        self.widget = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row, self.jump,
-                              W.HBox([find_keys, self.find_progress]), options, look,
-                              self.joint_picker, self.groups])
+        ], layout=W.Layout(display="none", flex_flow="row wrap"))
+        # the frame and its controls on the left; the rest beside it, scrolling on its own, so
+        # that the frame and the control being changed are on screen together (1366×768 too)
+        left = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row],
+                      layout=W.Layout(flex="1 1 520px", min_width="320px", max_width=f"{dw + 4}px"))
+        right = W.VBox([assist, W.HBox([self.method_picker, self.auto_key]), self.view_picker,
+                        self.opacity, self.focal, self.joint_picker, self.groups,
+                        W.HBox([find_keys, self.find_progress]), self.jump],
+                       layout=W.Layout(flex="0 1 440px", min_width="300px", max_height="calc(100vh - 120px)",
+                                       overflow="auto", padding="0 4px"))
+        self.widget = W.HBox([left, right], layout=W.Layout(width="100%", flex_flow="row wrap",
+                                                            align_items="flex-start"))
+
+    def _open_group(self, title: str | None) -> None:
+        """Open one slider group (the others stay as they are)."""
+        if title in self.group_boxes:
+            self.group_boxes[title].selected_index = 0
 
     def _merge(self) -> None:
         result = self.session.merge("mine")
@@ -362,20 +417,93 @@ class PoseEditor:
         self.keys_path = self.session.path
         self.notice = f"your keys are in {target.name}; the other editor's stay in the original file"
 
+    # ------------------------------------------------------------------ the handles
+    def _on_drag(self, point: str, u: float, v: float, final: bool) -> None:
+        """A handle dragged to display pixels ``(u, v)``; the model follows through the fit."""
+        if self._closed:
+            return
+        self._clear_notice()
+        self._touch(self._handles.joint_of(point))
+        try:
+            self._handles.drag(point, u, v, final)
+        except HumocapError as exc:
+            self.notice = str(exc)
+            self._update_status()
+            return
+        if final:
+            self._after_keys_changed()            # the sliders follow once, on release
+        else:
+            self._refresh(status=False)
+
+    def _on_click(self, u: float, v: float) -> None:
+        if not self._closed:
+            self._handles.click(u, v)
+
+    def _on_action(self, action: str, point: str) -> None:
+        if self._closed:
+            return
+        if point:
+            self._touch(self._handles.joint_of(point))
+        self._run(lambda: self._handles.act(action, point))
+
+    def _on_selected(self, point: str) -> None:
+        if self._closed or not point:
+            return
+        self._touch(self._handles.joint_of(point))
+        self._handles.select(point)
+
     def _ipython_display_(self) -> None:
         from IPython.display import display
         display(self.widget)
 
     # ------------------------------------------------------------------ events
     def _run(self, action: Callable[[], object]) -> None:
-        """Run a button's action; a refused action is shown in the status line, not raised."""
+        """Run a button's action; a refused action is shown in the status line, not raised.
+        The previous notice goes (the action may leave a new one).  A closed editor ignores it."""
+        if self._closed:
+            return
+        self.notice = ""
         try:
             action()
         except HumocapError as exc:
             self.notice = str(exc)
-        else:
-            self.notice = ""
         self._after_keys_changed()
+
+    def _clear_notice(self) -> None:
+        """A notice lasts until the next action (not on the editor's own first showing)."""
+        if self.notice and self._ready:
+            self.notice = ""
+            self._update_status()
+
+    def _touch(self, joint: str) -> None:
+        """The joint the user last touched (slider, handle or joint list): what Reset joint resets."""
+        self._touched = joint
+        self.buttons["reset_joint"].tooltip = f"{joint} back to rest (the joint last touched)"
+
+    def _reset_joint(self) -> None:
+        joint = self._touched
+        self.session.reset_joint(joint)
+        self.notice = f"reset {joint} to rest (the joint last touched)"
+
+    def _on_command(self, command: str) -> None:
+        """A keyboard shortcut pressed on the frame (:data:`humocap.widgets.canvas.SHORTCUTS`)."""
+        if self._closed:
+            return
+        last = len(self.video) - 1
+        if command == "next_frame":
+            self._clear_notice()
+            self.go_to(min(self.session.frame + 1, last))
+        elif command == "previous_frame":
+            self._clear_notice()
+            self.go_to(max(self.session.frame - 1, 0))
+        elif command == "play":
+            self.play.playing = not self.play.playing
+        elif command in ("pin", "unpin", "clear_target", "flip"):
+            self._on_action(command, self.image.selected)
+        else:
+            self._run({"next_key": self._next_key, "previous_key": self._previous_key,
+                       "set_key": self.session.set_key, "undo": self.session.undo,
+                       "redo": self.session.redo}[command])
 
     def _previous_key(self) -> None:
         f = self.session.previous_key()
@@ -390,7 +518,7 @@ class PoseEditor:
         self.frame_slider.value = f
 
     def _on_jump(self, value: tuple[int, int] | None) -> None:
-        if getattr(self._local, "refilling", False) or value is None:
+        if self._closed or getattr(self._local, "refilling", False) or value is None:
             return
         self.go_to(value[1])
         with self._changing_jump():                     # clear it, so the entry can be picked again
@@ -525,13 +653,19 @@ class PoseEditor:
             self.jump.layout.display = None if entries else "none"
 
     def go_to(self, frame: int) -> None:
-        """Show ``frame`` (its key's pose, or the interpolated pose)."""
+        """Show ``frame`` (its key's pose, or the interpolated pose); a closed editor stays
+        where it is."""
+        if self._closed:
+            return
         if self.frame_slider.value != frame:
             self.frame_slider.value = frame      # → _on_frame
         else:
             self._on_frame(frame)
 
     def _on_frame(self, frame: int) -> None:
+        if self._closed:
+            return
+        self._clear_notice()
         self.session.go_to(int(frame))
         self._sync_sliders()
         self._remember_view()
@@ -543,6 +677,8 @@ class PoseEditor:
             self._remember_view()
 
     def _on_method(self, method: str) -> None:
+        if self._closed:
+            return
         self.session.method = method
         self.session.go_to(self.session.frame)
         self._sync_sliders()
@@ -550,17 +686,23 @@ class PoseEditor:
         self._refresh()
 
     def _on_view(self) -> None:
+        if self._closed:
+            return
         self._remember_view()
         self._request_render()
 
     def _on_focal(self, focal: float) -> None:
-        if self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # a browser echo
+        if self._closed or self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # an echo
             return
+        self._clear_notice()
         self.session.set_camera(self.camera.with_focal(float(focal)).to_dict())   # undoable, saved
         self._request_render()
 
     def _on_joint_picked(self, name: str) -> None:
-        self.groups.selected_index = self._group_of.get(name, 0)
+        if self._closed:
+            return
+        self._open_group(self._group_of.get(name))
+        self._touch(name)
         self._remember_view()
 
     def _is_echo(self, key: str, value: float) -> bool:
@@ -571,17 +713,21 @@ class PoseEditor:
         return False
 
     def _on_joint_slider(self, j: int, key: str, value: float) -> None:
-        if self._syncing or self._is_echo(key, value):
+        if self._closed or self._syncing or self._is_echo(key, value):
             return
         name = self.skeleton.joint_names[j]
+        self._clear_notice()
+        self._touch(name)
         order = self.skeleton.euler_orders[j].lower()
         self.session.set_joint(j, [self.sliders[f"{name}.{a}"].value for a in order], degrees=True)
         self._refresh(status=False)
 
     def _on_root_slider(self, key: str, value: float) -> None:
-        if self._syncing or self._is_echo(key, value):
+        if self._closed or self._syncing or self._is_echo(key, value):
             return
         name = self.skeleton.joint_names[0]
+        self._clear_notice()
+        self._touch(name)
         self.session.set_root_position([self.sliders[f"{name}.t{a}"].value for a in "xyz"])
         self._refresh(status=False)
 
@@ -650,10 +796,15 @@ class PoseEditor:
             self._update_status()
 
     def _update_status(self) -> None:
+        if self._closed:                          # it says so, and stays so
+            return
         self._update_frame_label()
         s = self.session
         self._status_version = s.version
         parts = [f"{len(s.keys)} key" + ("" if len(s.keys) == 1 else "s")]
+        fitted = self._handles.status()
+        if fitted:
+            parts.append(fitted)
         done, total = self.video.proxy_progress
         if done < total:
             parts.append(f"preparing fast scrubbing {100 * done // max(total, 1)}%")
@@ -682,13 +833,16 @@ class PoseEditor:
 
     def _request_render(self) -> None:
         """Queue a render of the current state; a newer request replaces a queued one."""
+        if self._closed or not hasattr(self, "_worker"):
+            return
         s = self.session
         pose, frame = s.pose, s.frame
         view, opacity = self.view_picker.value, float(self.opacity.value)
         camera = self.display_camera
-        self._worker.submit(lambda scene: self._render_job(scene, frame, pose, view, opacity, camera))
+        seq = self.image.drag_seq                # the handle moves this image answers
+        self._worker.submit(lambda scene: self._render_job(scene, frame, pose, view, opacity, camera, seq))
 
-    def _render_job(self, scene, frame, pose, view, opacity, camera) -> None:
+    def _render_job(self, scene, frame, pose, view, opacity, camera, seq=-1) -> None:
         try:
             data = self.render_frame(scene, frame, pose, view, opacity, camera)
         except BaseException as exc:  # shown in the status line; the render thread lives on
@@ -696,6 +850,10 @@ class PoseEditor:
             return
         self._render_error = None
         self.image.value = data
+        try:                                     # the handles where this image has the joints
+            self._handles.show(pose, camera, seq)
+        except HumocapError as exc:
+            self._render_error = exc
         self._renders += 1
         if self._status_version != self.session.version:   # off the hot path: after the image
             self._update_status()
@@ -804,17 +962,47 @@ class PoseEditor:
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
         """Wait until a key-frame search (:meth:`find_video_keys`) has finished, queued
-        renders are shown and every change is saved (each at most `timeout` seconds)."""
+        renders are shown and every change is saved (each at most `timeout` seconds).
+        A closed editor has nothing to wait for."""
         if self._finder is not None:                    # suggesting key frames
             self._finder.join(timeout)
+        if self._closed:
+            return
         self._worker.run(lambda scene: None)
         self.session.flush(timeout)
 
-    def close(self) -> None:
+    def close(self, *, notice: str = CLOSED_NOTICE) -> None:
         """Save, stop a key-frame search and the render thread (the video stays open: it
-        may be shared)."""
+        may be shared).  The editor on screen greys out, shows `notice` and ignores input
+        from then on.  Closing again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
         self._closing.set()
-        if self._finder is not None:
-            self._finder.join(5.0)                      # it stops at its next progress step
-        self.session.close()
-        self._worker.close()
+        try:
+            if self._finder is not None:
+                self._finder.join(5.0)                  # it stops at its next progress step
+            self.session.close()
+        finally:
+            self._worker.close()
+            self._show_closed(notice)
+            with _OPEN_LOCK:
+                key = os.path.realpath(self.keys_path)
+                ref = _OPEN_EDITORS.get(key)
+                if ref is not None and ref() is self:
+                    del _OPEN_EDITORS[key]
+
+    def _show_closed(self, notice: str) -> None:
+        """Grey the widgets out (disabled) and say why, over the frame and in the status line."""
+        if not hasattr(self, "widget"):
+            return
+        self.image.close_view(notice)
+        stack = [self.widget]
+        while stack:
+            w = stack.pop()
+            stack.extend(getattr(w, "children", ()))
+            if hasattr(w, "disabled") and w is not self.image:
+                w.disabled = True
+        self.play.playing = False
+        self.status.value = f"<b style='color:#b00'>{escape(notice)}</b>"
+        self.conflict_row.layout.display = "none"
