@@ -90,10 +90,12 @@ def test_key_buttons_and_undo_redo(editor):
     editor.buttons["copy_previous"].click()
     assert editor.keys.frames == [0, 15]
     assert editor.sliders["l_hip.x"].value == pytest.approx(-30)
-    editor.buttons["reset_joint"].click()                             # the picked joint: HumanoidRoot
-    editor.joint_picker.value = "l_hip"
+    editor.sliders["r_knee.x"].value = 20                               # the joint last touched
+    editor.joint_picker.value = "l_hip"                                 # ... then this one
     editor.buttons["reset_joint"].click()
     assert editor.sliders["l_hip.x"].value == 0
+    assert editor.sliders["r_knee.x"].value == 20                       # not the whole body
+    assert "reset l_hip" in editor.status.value                         # and it says which
     editor.buttons["undo"].click()
     assert editor.sliders["l_hip.x"].value == pytest.approx(-30)
     editor.buttons["delete_key"].click()
@@ -320,18 +322,20 @@ def test_undo_after_a_focal_change_restores_the_focal_not_the_pose(editor):
 
 
 def test_a_second_editor_on_the_same_file_is_told_and_offered_the_ways_out(clip, tmp_path):
-    # before: both editors said "autosaved" and the last writer's keys silently won
+    # before: both editors said "autosaved" and the last writer's keys silently won.  Another
+    # writer is another kernel's editor: here a session of its own (an editor made in this
+    # kernel on the same file closes the first one instead, see below)
+    from humocap.session import PoseSession
+
     path = tmp_path / "shared.humocap.json"
-    a = PoseEditor(clip, path)
-    a.wait()
-    a.session.flush()
     b = PoseEditor(clip, path)
+    b.wait()
+    b.session.flush()
+    a = PoseSession.open(path)
     try:
-        b.wait()
         a.go_to(3)
-        a.sliders["l_knee.x"].value = 30.0
-        a.wait()
-        a.session.flush()                                          # A's key is in the file
+        a.set_joint("l_knee", [30.0, 0.0, 0.0], degrees=True)
+        a.flush()                                                  # A's key is in the file
         b.go_to(9)
         b.sliders["l_elbow.x"].value = -60.0
         with pytest.raises(HumocapError, match="NOT overwritten"):
@@ -339,7 +343,7 @@ def test_a_second_editor_on_the_same_file_is_told_and_offered_the_ways_out(clip,
         b._update_status()
         assert "NOT SAVED: another editor changed the key file" in b.status.value
         assert b.conflict_row.layout.display == ""                 # ...and the ways out are shown
-        assert [k["frame"] for k in saved(a)["keys"]] == [3]       # A's keys are intact
+        assert [k["frame"] for k in json.loads(path.read_text())["keys"]] == [3]   # A's keys are intact
         b.buttons["merge"].click()
         b.session.flush()
         assert [k["frame"] for k in json.loads(path.read_text())["keys"]] == [3, 9]   # both

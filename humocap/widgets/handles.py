@@ -140,11 +140,11 @@ class Handles:
         limb = self.limb_picker.value if self.limb_picker is not None else None
         preview, label = None, "seen from above"
         if limb is not None:
-            try:
-                other = flip(pose, limb, sk, full, exact=False)
+            try:                                  # what Flip would do (exactly the same pixels)
+                other = flip(pose, limb, sk, full)
                 was = branch(sk, full, pose, limb)
             except HumocapError:
-                label = f"{limb}: no other branch"
+                label = f"{limb}: no exact other branch here"
             else:
                 _, tf = forward_kinematics(sk, other.root_position, other.rotations)
                 preview = full.to_camera(tf[:, :3, 3])[:, [0, 2]]
