@@ -226,7 +226,9 @@ function render({ model, el }) {
         v.g.dataset.tu = tu; v.g.dataset.tv = tv;
       } else { delete v.g.dataset.tu; delete v.g.dataset.tv; }
     }
-    for (const [name, v] of views) if (!seen.has(name)) { v.g.remove(); v.line.remove(); v.cross.remove(); views.delete(name); }
+    for (const [name, v] of views) {
+      if (!seen.has(name)) { v.g.remove(); v.line.remove(); v.cross.remove(); views.delete(name); }
+    }
     selLabel.textContent = selected ? selected : 'no handle selected';
     for (const b of Object.values(buttons)) b.disabled = !selected || !enabled();
   }
@@ -236,7 +238,12 @@ function render({ model, el }) {
     const sets = [d.points, d.preview].filter(s => s && s.length);
     if (!sets.length) return;
     let x0 = Infinity, x1 = -Infinity, z0 = Infinity, z1 = -Infinity;
-    for (const s of sets) for (const q of s) if (q) { x0 = Math.min(x0, q[0]); x1 = Math.max(x1, q[0]); z0 = Math.min(z0, q[1]); z1 = Math.max(z1, q[1]); }
+    for (const s of sets) {
+      for (const q of s) {
+        if (!q) continue;
+        x0 = Math.min(x0, q[0]); x1 = Math.max(x1, q[0]); z0 = Math.min(z0, q[1]); z1 = Math.max(z1, q[1]);
+      }
+    }
     const span = Math.max(x1 - x0, z1 - z0, 0.5), s = 140 / span;
     const cx = (x0 + x1) / 2, cz = (z0 + z1) / 2;
     const at = q => [80 + (q[0] - cx) * s, 80 - (q[1] - cz) * s];
@@ -244,7 +251,8 @@ function render({ model, el }) {
       (d.parents || []).forEach((par, j) => {
         if (par < 0 || !pts[j] || !pts[par]) return;
         const [a, b] = [at(pts[par]), at(pts[j])];
-        svg('line', { x1: a[0], y1: a[1], x2: b[0], y2: b[1], class: `${cls} hc-${(d.sides || [])[j] || 'centre'}` }, depth);
+        const side = (d.sides || [])[j] || 'centre';
+        svg('line', { x1: a[0], y1: a[1], x2: b[0], y2: b[1], class: `${cls} hc-${side}` }, depth);
       });
     };
     if (d.preview) bones(d.preview, 'hc-dbone hc-preview');
@@ -409,13 +417,16 @@ _CSS = """
 .hc-tline { stroke-width: 1px; stroke-dasharray: 4 3; vector-effect: non-scaling-stroke; fill: none; }
 .hc-cross { stroke-width: 2px; vector-effect: non-scaling-stroke; fill: none; }
 .hc-lines { pointer-events: none; }
-.hc-res { fill: #fff; paint-order: stroke; stroke: #000; stroke-width: 2px; font-family: sans-serif; pointer-events: none; }
+.hc-res { fill: #fff; paint-order: stroke; stroke: #000; stroke-width: 2px; font-family: sans-serif;
+          pointer-events: none; }
 .hc-nosites .hc-site { display: none; }
 .hc-veil { position: absolute; inset: 0; display: none; align-items: center; justify-content: center;
-           background: rgba(90, 90, 90, 0.55); color: #fff; font: bold 18px sans-serif; line-height: 1.3; text-align: center; }
+           background: rgba(90, 90, 90, 0.55); color: #fff; font: bold 18px sans-serif; line-height: 1.3;
+           text-align: center; }
 .hc-closed .hc-stage { filter: grayscale(1); }
 .hc-closed .hc-svg, .hc-closed .hc-bar { pointer-events: none; opacity: 0.5; }
-.hc-bar { display: flex; align-items: center; gap: 6px; flex-wrap: wrap; padding: 3px 0; font: 12px sans-serif; line-height: 1.4; }
+.hc-bar { display: flex; align-items: center; gap: 6px; flex-wrap: wrap; padding: 3px 0; font: 12px sans-serif;
+          line-height: 1.4; }
 .hc-selected { min-width: 9em; font-family: monospace; }
 .hc-button, .hc-menu-item { font: 12px sans-serif; padding: 1px 6px; cursor: pointer; }
 .hc-help { display: inline-block; width: 1.4em; height: 1.4em; border-radius: 50%; background: #ddd; text-align: center;

@@ -15,9 +15,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 import ipywidgets as W
+import numpy as np
 
 from ..errors import HumocapError
 from ..fit import branch, flip
