@@ -1,21 +1,24 @@
 """PoseEditor: pose the humanoid over a video in JupyterLab.
 
-Select a frame, adjust the whole body's position and the joint angles with the sliders
-until the model lines up with the person, and the pose is recorded as the key of that
-frame (auto-key; or press "Set key").  Play back the interpolated motion over the video,
+Select a frame, drag the joints' handles on the frame to where the person's joints are
+(the model follows through the 2D fit, :mod:`humocap.posing`), fine-tune with the
+sliders, and the pose is recorded as the key of that frame (auto-key; or press "Set
+key").  Play back the interpolated motion over the video,
 undo/redo, jump between keys.  Everything is saved to the key-frame file on every change
 (atomically) and reopening the file restores the session where it was left.
 
 The hot path (DESIGN §5): slider change → one joint's quaternion → forward kinematics →
 move the segment actors → off-screen render → composite on the cached video frame →
-JPEG → ``ipywidgets.Image``.  All VTK work runs on one render thread
+JPEG → the frame canvas (:mod:`humocap.widgets.canvas`), which draws the handles where
+the same pose projects.  A handle drag: the browser moves it at once, the kernel fits
+the pose (one move at a time, the latest wins) and renders as for a slider.  All VTK work runs on one render thread
 (:class:`humocap._worker.RenderWorker`): JupyterLab 4.6 with ipykernel 7 delivers widget
 callbacks on other threads, and a render from a thread that does not own the GL context
 silently returns the previous image.  Renders are coalesced: while one is in flight,
 newer slider values replace older ones, so the view never lags behind a drag.
 
 Slider values are the source of truth for the joint being edited; they are set from the
-pose only when the frame, the keys (undo, delete, copy) or the joint change.  Angles are
+pose only when the frame, the keys (undo, delete, copy, a drag's release) or the joint change.  Angles are
 in degrees on the sliders, in each joint's own intrinsic Euler order.
 
 The browser's slider (noUiSlider in ipywidgets 8) snaps every value the kernel sets onto
@@ -27,22 +30,15 @@ Without this, merely looking at an interpolated frame would record a key there.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import threading
 import time
-import warnings
 import weakref
 from collections.abc import Callable
 from html import escape
 from pathlib import Path
 
 import numpy as np
-
-try:
-    import ipywidgets as W
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError("humocap.widgets needs ipywidgets: pip install 'humocap[notebook]'") from exc
 
 from .._worker import RenderWorker
 from ..camera import Camera
@@ -51,26 +47,16 @@ from ..interpolation import METHODS
 from ..io.files import FileStamp
 from ..io.keyframes import load_stamped
 from ..motion import KeyframeSet
-from ..overlay import draw_pose, encode_jpeg, export_overlay
+from ..overlay import draw_pose, encode_jpeg
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
-from .canvas import FrameCanvas
 from .handles import Handles
+from .layout import JOINT_GROUPS, EditorLayout
+from .output import EditorOutput
+from .suggest import KeySuggestions
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
-
-#: Slider groups of the built-in humanoid, by body part.
-JOINT_GROUPS = {
-    "Body": ["HumanoidRoot"],
-    "Torso & head": ["sacroiliac", "vl5", "skullbase"],
-    "Left arm": ["l_shoulder", "l_elbow", "l_wrist"],
-    "Right arm": ["r_shoulder", "r_elbow", "r_wrist"],
-    "Left leg": ["l_hip", "l_knee", "l_ankle"],
-    "Right leg": ["r_hip", "r_knee", "r_ankle"],
-}
-
-VIEWS = ("mesh", "skeleton", "video")
 
 #: What a closed editor says over its frame.
 CLOSED_NOTICE = "closed: run the cell again"
@@ -82,21 +68,7 @@ _OPEN_EDITORS: dict[str, weakref.ref] = {}
 _OPEN_LOCK = threading.Lock()
 
 
-def _groups(skeleton: Skeleton) -> dict[str, list[str]]:
-    names = set(skeleton.joint_names)
-    out = {g: [j for j in js if j in names] for g, js in JOINT_GROUPS.items()}
-    out = {g: js for g, js in out.items() if js}
-    rest = [j for j in skeleton.joint_names if not any(j in js for js in out.values())]
-    if rest:
-        out["Other joints"] = rest
-    return out
-
-
-class _Stopped(Exception):
-    """Raised in a background key-frame search to end it (the editor is closing)."""
-
-
-class PoseEditor:
+class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
     """Pose the humanoid over a video; keys are autosaved to ``keys_path``.
 
     Parameters
@@ -123,8 +95,11 @@ class PoseEditor:
         ``"l_elbow.x"`` … per joint and Euler axis (degrees), ``"HumanoidRoot.tx"`` …
         for the whole body's position (metres).
     buttons : dict[str, ipywidgets.Button]
-        ``set_key``, ``delete_key``, ``copy_previous``, ``reset_joint``, ``undo``,
-        ``redo``, ``previous_key``, ``next_key``, ``find_keys``.
+        ``set_key``, ``delete_key``, ``copy_previous``, ``reset_joint`` (the joint last
+        touched: slider, handle or the joint list), ``undo``, ``redo``, ``previous_key``,
+        ``next_key``, ``find_keys``, ``flip`` (the limb picked beside it), ``clear_targets``.
+    group_boxes : dict[str, ipywidgets.Accordion]
+        The slider groups by title, each opening on its own.
     jump : ipywidgets.Select
         Frames worth a look; picking one goes there: the key-frame warnings (a turn over
         180° between keys lists the frame for the extra key) and, after "Suggest key
@@ -133,8 +108,16 @@ class PoseEditor:
         The candidates found in the video, once :meth:`find_video_keys` has run; kept in
         the key file (the editor's state) and listed again when it is reopened on the
         same video.
-    image : ipywidgets.Image
-        The composited view (JPEG).
+    image : humocap.widgets.canvas.FrameCanvas
+        The composited view (JPEG, ``image.value``) with a handle per joint and site:
+        drag one and the model follows through the fit (:meth:`PoseSession.drag
+        <humocap.session.PoseSession.drag>`); on release that point's target is set on
+        the key.  Right-click a handle to pin, unpin or clear its target; with the frame
+        focused, keys step frames and keys, set keys, undo, redo and play (the ``?``
+        under the frame lists them).
+    closed : bool
+        After :meth:`close` (or a newer editor on the same key file): greyed out, input
+        ignored.
     """
 
     def __init__(self, video: str | os.PathLike | VideoSource, keys_path: str | os.PathLike,
@@ -254,152 +237,6 @@ class PoseEditor:
             self._camera_memo = (key, (full, full.scaled(*self._display_size)))
         return self._camera_memo[1]
 
-    def _build_widgets(self, state: dict) -> None:
-        sk = self.skeleton
-        n = len(self.video)
-        wide = W.Layout(width="100%")
-        dw, dh = self._display_size
-        self.image = FrameCanvas(dw, dh, max_width=dw)
-        self.image.on_drag(self._on_drag)
-        self.image.on_click(self._on_click)
-        self.image.on_action(lambda action, point: self._on_action(action, point))
-        self.image.on_key(self._on_command)
-        self.image.observe(lambda ch: self._on_selected(ch["new"]), "selected")
-        self.frame_slider = W.IntSlider(0, 0, n - 1, description="frame", continuous_update=True,
-                                        layout=W.Layout(flex="1 1 auto", min_width="180px"))
-        self.play = W.Play(value=0, min=0, max=n - 1, interval=max(10, int(1000 / self.video.fps)),
-                           description="play")
-        W.jslink((self.play, "value"), (self.frame_slider, "value"))
-        self.frame_label = W.HTML()
-        self.status = W.HTML(layout=wide)
-
-        def button(name, label, icon, tip, handler):
-            b = W.Button(description=label, icon=icon, tooltip=tip, layout=W.Layout(width="auto"))
-            b.on_click(lambda _b: self._run(handler))
-            self.buttons[name] = b
-            return b
-
-        self.buttons: dict[str, W.Button] = {}
-        nav = W.HBox([self.play,
-                      button("previous_key", "", "step-backward", "previous key (Shift+← on the frame)",
-                             self._previous_key),
-                      self.frame_slider,
-                      button("next_key", "", "step-forward", "next key (Shift+→ on the frame)", self._next_key),
-                      self.frame_label], layout=W.Layout(width="100%", flex_flow="row wrap"))
-        keys_row = W.HBox([
-            button("set_key", "Set key", "key", "record the pose as this frame's key (K)", self.session.set_key),
-            button("delete_key", "Delete key", "trash", "delete this frame's key", self.session.delete_key),
-            button("copy_previous", "Copy previous key", "copy", "copy the previous key here",
-                   self.session.copy_previous_key),
-            button("reset_joint", "Reset joint", "undo", "the joint last touched (slider, handle or the joint "
-                   "list) back to rest", self._reset_joint),
-            button("undo", "Undo", "rotate-left", "undo (Ctrl+Z)", self.session.undo),
-            button("redo", "Redo", "rotate-right", "redo (Ctrl+Shift+Z)", self.session.redo),
-        ], layout=W.Layout(flex_flow="row wrap"))
-        method = state.get("method", "slerp")
-        self.method_picker = W.Dropdown(options=list(METHODS), value=method if method in METHODS else "slerp",
-                                        description="between keys", style={"description_width": "initial"})
-        view = state.get("view", "mesh")
-        self.view_picker = W.ToggleButtons(options=list(VIEWS), value=view if view in VIEWS else "mesh",
-                                           description="view", style={"button_width": "70px"})
-        self.opacity = W.FloatSlider(float(state.get("opacity", 0.8)), min=0.0, max=1.0, step=0.05,
-                                     description="model opacity", style={"description_width": "initial"})
-        cam = self.camera
-        self.focal = W.FloatSlider(cam.focal, min=cam.focal * 0.25, max=cam.focal * 4, step=cam.focal / 200,
-                                   description="focal (px)", readout_format=".0f")
-        self.auto_key = W.Checkbox(self.session.auto_key, description="auto key", indent=False)
-        self.jump = W.Select(options=[], value=None, rows=5, description="go to",
-                             layout=W.Layout(width="100%", display="none"))
-        self.find_progress = W.IntProgress(value=0, min=0, max=1, description="reading video",
-                                           style={"description_width": "initial"},
-                                           layout=W.Layout(display="none"))
-        find_keys = button("find_keys", "Suggest key frames", "search",
-                           "find where the motion starts or stops and where the camera moves "
-                           "(optical flow over the whole video, in the background)",
-                           self.find_video_keys)
-        assist = self._handles.build_controls(button)
-
-        groups = _groups(sk)
-        self.sliders: dict[str, W.FloatSlider] = {}
-        boxes = []
-        slider_layout = W.Layout(width="100%")
-        for joints in groups.values():
-            rows = []
-            for name in joints:
-                j = sk.index(name)
-                order = sk.euler_orders[j]
-                if j == 0:
-                    for axis, v in zip("xyz", sk.offsets[0]):
-                        s = W.FloatSlider(float(v), min=float(v) - 5, max=float(v) + 5, step=0.005,
-                                          description=f"body {axis} (m)", readout_format=".3f",
-                                          continuous_update=True, layout=slider_layout,
-                                          style={"description_width": "110px"})
-                        s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
-                                  "value")
-                        self.sliders[f"{name}.t{axis}"] = s
-                        rows.append(s)
-                for k, axis in enumerate(order.lower()):
-                    lo, hi = np.degrees(sk.limits[j, k])
-                    lo = max(lo, -360.0) if np.isfinite(lo) else -360.0
-                    hi = min(hi, 360.0) if np.isfinite(hi) else 360.0
-                    s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
-                                      readout_format=".1f", continuous_update=True, layout=slider_layout,
-                                      style={"description_width": "110px"})
-                    s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
-                              "value")
-                    self.sliders[f"{name}.{axis}"] = s
-                    rows.append(s)
-            boxes.append(W.VBox(rows, layout=wide))
-        # one collapsible box per group, so that several can be open at once
-        self.group_boxes = {title: W.Accordion(children=[box], titles=(title,), selected_index=None)
-                            for title, box in zip(groups, boxes)}
-        self.groups = W.VBox(list(self.group_boxes.values()), layout=wide)
-        joint = state.get("joint", "HumanoidRoot")
-        self.joint_picker = W.Dropdown(options=list(sk.joint_names),
-                                       value=joint if joint in sk.joint_names else sk.joint_names[0],
-                                       description="joint")
-        self._group_of = {j: title for title, js in groups.items() for j in js}
-        self._touched = self.joint_picker.value                            # what "Reset joint" resets
-        self._open_group(self._group_of.get(sk.joint_names[0]))
-        self._open_group(self._group_of.get(self.joint_picker.value))
-        self._shown = {key: sl.value for key, sl in self.sliders.items()}   # what the kernel last set
-
-        self.frame_slider.observe(lambda ch: self._on_frame(ch["new"]), "value")
-        self.play.observe(lambda ch: self._on_playing(ch["new"]), "playing")
-        self.method_picker.observe(lambda ch: self._on_method(ch["new"]), "value")
-        self.view_picker.observe(lambda ch: self._on_view(), "value")
-        self.opacity.observe(lambda ch: self._on_view(), "value")
-        self.focal.observe(lambda ch: self._on_focal(ch["new"]), "value")
-        self.auto_key.observe(lambda ch: setattr(self.session, "auto_key", bool(ch["new"])), "value")
-        self.joint_picker.observe(lambda ch: self._on_joint_picked(ch["new"]), "value")
-        self.jump.observe(lambda ch: self._on_jump(ch["new"]), "value")
-
-        # shown only when another editor changed the key file (session.conflict): the ways out
-        self.conflict_row = W.HBox([
-            button("reload", "Reload theirs", "download", "take the keys in the file (undo brings yours back)",
-                   self.session.reload),
-            button("merge", "Merge (keep mine)", "code-branch",
-                   "keys from both; on a frame both changed, yours", lambda: self._merge()),
-            button("save_as", "Save mine as a copy", "save", "write your keys to NAME.mine.humocap.json and "
-                   "go on there", lambda: self._save_mine_as()),
-        ], layout=W.Layout(display="none", flex_flow="row wrap"))
-        # the frame and its controls on the left; the rest beside it, scrolling on its own, so
-        # that the frame and the control being changed are on screen together (1366×768 too)
-        left = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row],
-                      layout=W.Layout(flex="1 1 520px", min_width="320px", max_width=f"{dw + 4}px"))
-        right = W.VBox([assist, W.HBox([self.method_picker, self.auto_key]), self.view_picker,
-                        self.opacity, self.focal, self.joint_picker, self.groups,
-                        W.HBox([find_keys, self.find_progress]), self.jump],
-                       layout=W.Layout(flex="0 1 440px", min_width="300px", max_height="calc(100vh - 120px)",
-                                       overflow="auto", padding="0 4px"))
-        self.widget = W.HBox([left, right], layout=W.Layout(width="100%", flex_flow="row wrap",
-                                                            align_items="flex-start"))
-
-    def _open_group(self, title: str | None) -> None:
-        """Open one slider group (the others stay as they are)."""
-        if title in self.group_boxes:
-            self.group_boxes[title].selected_index = 0
-
     def _merge(self) -> None:
         result = self.session.merge("mine")
         self.notice = (f"merged: {len(result.conflicts)} frames had both sides' poses, yours kept "
@@ -516,141 +353,6 @@ class PoseEditor:
         if f is None:
             raise HumocapError("no key after this frame")
         self.frame_slider.value = f
-
-    def _on_jump(self, value: tuple[int, int] | None) -> None:
-        if self._closed or getattr(self._local, "refilling", False) or value is None:
-            return
-        self.go_to(value[1])
-        with self._changing_jump():                     # clear it, so the entry can be picked again
-            self.jump.value = None
-
-    @contextlib.contextmanager
-    def _changing_jump(self):
-        """Change the "go to" list without that counting as a pick (per thread; status
-        updates come from several threads)."""
-        with self._jump_lock:
-            self._local.refilling = True
-            try:
-                yield
-            finally:
-                self._local.refilling = False
-
-    def find_video_keys(self, wait: bool = False, **thresholds) -> None:
-        """Find candidate key frames in the video (:func:`humocap.flow.find_video_keys`)
-        in a background thread, and list them under "go to" (:attr:`video_keys`).
-
-        Where the person starts or stops moving and where the camera starts or stops
-        moving, the method's key-frame rules.  Once there are keys, the person's motion
-        is measured around the posed model only (:meth:`subject_boxes`), so that other
-        people in the picture do not count.  `thresholds` go to
-        :func:`humocap.flow.suggest_video_keys` (checked here, at once).  ``wait=True``
-        returns when done and raises what went wrong; otherwise the status line says.
-        """
-        import inspect
-
-        from ..flow import find_video_keys, suggest_video_keys
-        if self._finder is not None and self._finder.is_alive():
-            raise HumocapError("already looking for key frames in the video")
-        try:
-            inspect.signature(suggest_video_keys).bind(None, **thresholds)
-        except TypeError as exc:
-            raise HumocapError(f"find_video_keys: {exc}") from None
-        subject = self.subject_boxes() if len(self.keys) else None
-        bar = self.find_progress
-        bar.value, bar.bar_style, bar.layout.display = 0, "", None
-        self.buttons["find_keys"].disabled = True
-        self._finder_error = None
-
-        def progress(done: int, total: int) -> None:
-            if self._closing.is_set():
-                raise _Stopped
-            bar.max, bar.value = max(total, 1), done
-
-        def run() -> None:
-            try:
-                found, _ = find_video_keys(self.video, progress=progress, subject=subject,
-                                           **thresholds)
-            except _Stopped:
-                return
-            except BaseException as exc:  # noqa: BLE001 - shown in the status line; raised by wait=True
-                self._finder_error = exc
-                self._finder_note = f"finding key frames failed: {exc}"
-            else:
-                self.video_keys = found
-                self._finder_note = f"{len(found)} suggested key frames: see “go to”"
-                bar.layout.display = "none"
-                self._remember_view()                   # saved with the session
-            self.buttons["find_keys"].disabled = False
-            self._update_status()
-
-        self._finder = threading.Thread(target=run, name="humocap-find-keys", daemon=True)
-        self._finder.start()
-        if wait:
-            self._finder.join()
-            if self._finder_error is not None:
-                raise self._finder_error
-
-    def _restore_suggestions(self, saved: object) -> None:
-        """The key-frame suggestions the session saved (:meth:`_remember_view`), if they
-        are of this video; a damaged entry is reported, not fatal (they can be found again)."""
-        if saved is None:
-            return
-        from ..flow import KeyCandidate
-        where = f"{self.keys_path}: editor.suggested"
-        if not (isinstance(saved, dict) and isinstance(saved.get("candidates"), list)):
-            self.notice += f" {where}: expected {{'fingerprint': ..., 'candidates': [...]}}; ignored."
-            return
-        if saved.get("fingerprint") != self.video.fingerprint:
-            return                                        # of another video
-        found = []
-        for i, entry in enumerate(saved["candidates"]):
-            try:
-                found.append(KeyCandidate.from_json(entry, len(self.video)))
-            except ValueError as exc:
-                self.notice += (f" {where}.candidates[{i}]: {exc}; the suggestions are ignored "
-                                "(“Suggest key frames” finds them again).")
-                return
-        self.video_keys = found
-
-    def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
-        """Where the posed model is on every frame: ``(n_frames, 4)`` boxes ``x0, y0, x1,
-        y1`` in video pixels, around the interpolated motion's projected joints, grown by
-        `margin` times the box's height on each side (joints are centres; limbs and
-        clothes are wider).  Needs at least one key; between and beyond keys the box
-        follows the interpolation, so it is only as good as the keys are spread.  A row
-        is NaN where the model does not project to a box (behind the camera)."""
-        motion = self.session.motion()
-        uv = self.camera.project(motion.joint_positions())              # (F, J, 2)
-        with warnings.catch_warnings():                 # a model wholly behind the camera
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
-        grow = margin * (hi[:, 1:] - lo[:, 1:])
-        boxes = np.hstack([lo - grow, hi + grow])
-        boxes[~np.all(hi > lo, axis=1)] = np.nan        # no joint, or a single one, in view
-        return boxes
-
-    def _update_jump(self, warnings: list) -> None:
-        """The "go to" list: the keys' warnings, then the video's candidate key frames.
-        Each entry's value is ``(position, frame)``."""
-        with self._jump_lock:
-            fps = self.video.fps
-            entries = []
-            for w in warnings:
-                frame = w.suggested_frame if w.suggested_frame is not None else w.frame
-                if 0 <= frame < len(self.video):
-                    entries.append((frame, f"⚠ {frame:>5} · {w.kind.replace('_', ' ')}"
-                                           + (f" · {w.joint}" if w.joint else "")))
-            keys = set(self.keys.frames)
-            for c in self.video_keys or []:
-                done = " · keyed" if c.frame in keys else ""
-                label = f"◆ {c.frame:>5} · {c.frame / fps:6.2f} s · {c.kind.replace('_', ' ')}{done}"
-                entries.append((c.frame, label))
-            options = [(label, (n, frame)) for n, (frame, label) in enumerate(entries)]
-            if options != [tuple(o) for o in self.jump.options]:
-                with self._changing_jump():             # new options move the selection: no jump
-                    self.jump.options = options
-                    self.jump.value = None
-            self.jump.layout.display = None if entries else "none"
 
     def go_to(self, frame: int) -> None:
         """Show ``frame`` (its key's pose, or the interpolated pose); a closed editor stays
@@ -892,72 +594,6 @@ class PoseEditor:
             image = resize(image, size)
         self._frame_memo = (key, image)
         return image
-
-    # ------------------------------------------------------------------ output
-    def export_video(self, path: str | os.PathLike, *, view: str = "mesh", method: str | None = None,
-                     opacity: float | None = None, full_size: bool = True, progress: bool = True,
-                     codec: str | None = None) -> Path:
-        """Write the interpolated motion over the video as a new video (mp4 or avi):
-        :func:`humocap.overlay.export_overlay` of the editor's video, motion and camera.
-
-        Parameters
-        ----------
-        view : {"mesh", "skeleton"}
-            The shaded model or the fast stick figure.
-        method : str, optional
-            Interpolation between keys (default: the editor's).
-        opacity : float, optional
-            Of the mesh (default: the editor's "model opacity").
-        full_size : bool
-            At the video's own size (default) or at the editor's display size.
-        progress : bool
-            Show a progress bar in the notebook (once the export has started).
-        codec : {"mpeg4", "h264", "mjpeg"}, optional
-            See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser (even
-            frame sizes only).
-        """
-        camera = self.camera if full_size else self.display_camera
-        bar = None
-
-        def report(done: int, total: int) -> None:
-            nonlocal bar
-            if bar is None:                   # on the first report: after every check
-                bar = self._progress_bar(total, f"export {Path(path).name}")
-            bar.value = done
-
-        motion = self.session.motion(method)
-        if len(motion) != len(self.video):    # keys past a shorter video's end: one pose a frame
-            motion = self.keys.interpolate(method or self.session.method, frames=np.arange(len(self.video)))
-        def export(scene=None):
-            return export_overlay(self.video, motion, camera, path, view=view,
-                                  opacity=self.opacity.value if opacity is None else opacity, codec=codec,
-                                  progress=report if progress else None, scene=scene)
-        # the mesh view draws with the editor's own scene, on its render thread (no second scene
-        # to build); the stick figure needs none
-        out = self._worker.run(export) if view == "mesh" else export()
-        if bar is not None:
-            bar.bar_style = "success"
-        return out
-
-    @staticmethod
-    def _progress_bar(total: int, label: str):
-        bar = W.IntProgress(value=0, min=0, max=total, description=label,
-                            style={"description_width": "initial"})
-        try:
-            from IPython import get_ipython
-            from IPython.display import display
-            if get_ipython() is not None:
-                display(bar)
-        except ImportError:  # pragma: no cover - IPython comes with ipywidgets
-            pass
-        return bar
-
-    def view_3d(self):
-        """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth."""
-        from ..view3d import interactive_view  # trame, anywidget: loaded on first use
-        pose = self.session.pose
-        _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
-        return interactive_view(self.skeleton, tf, camera=self.camera)
 
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
