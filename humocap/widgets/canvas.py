@@ -281,6 +281,7 @@ function render({ model, el }) {
     pending = false;
     inflight = { seq: msg.seq, t: now };
     if (final) held = { name: drag.name, u: drag.u, v: drag.v, seq: msg.seq };
+    over.dataset.sent = msg.seq;              // for tests: the last move sent, and answered (data-seq)
     model.send(msg);
   }
   function grab(e, name) {
@@ -370,6 +371,7 @@ function render({ model, el }) {
     const h = model.get('handles') || {};
     points = h.points || [];
     heldSeq = h.seq === undefined ? -1 : h.seq;
+    over.dataset.seq = heldSeq;
     if (held && heldSeq >= held.seq) held = null;
     draw();
   }

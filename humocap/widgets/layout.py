@@ -180,11 +180,11 @@ class EditorLayout:
         # the frame and its controls on the left; the rest beside it, scrolling on its own, so
         # that the frame and the control being changed are on screen together (1366×768 too)
         left = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row],
-                      layout=W.Layout(flex="1 1 520px", min_width="320px", max_width=f"{dw + 4}px"))
+                      layout=W.Layout(flex="1 1 400px", min_width="320px", max_width=f"{dw + 4}px"))
         right = W.VBox([assist, W.HBox([self.method_picker, self.auto_key]), self.view_picker,
                         self.opacity, self.focal, self.joint_picker, self.groups,
                         W.HBox([find_keys, self.find_progress]), self.jump],
-                       layout=W.Layout(flex="0 1 440px", min_width="300px", max_height="calc(100vh - 120px)",
+                       layout=W.Layout(flex="0 1 380px", min_width="300px", max_height="calc(100vh - 120px)",
                                        overflow="auto", padding="0 4px"))
         self.widget = W.HBox([left, right], layout=W.Layout(width="100%", flex_flow="row wrap",
                                                             align_items="flex-start"))

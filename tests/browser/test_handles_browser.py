@@ -1,0 +1,381 @@
+"""The editor's handles in a real JupyterLab in a real (headless, Debian) Chromium, on the street clip.
+
+``handles_editor.ipynb`` makes ``PoseEditor("street.avi", "handles.humocap.json",
+max_width=960)`` on frame 117 of ``../shared/data/video/openpose_examples_media_video.avi``
+(1280×720; ``street.avi`` is a link to it beside the notebook). The test, at a 1366×768
+viewport, as a person would:
+
+1. finds the frame and the flip control on screen together;
+2. drags twelve joint handles (shoulders, elbows, wrists, hips, knees, ankles) with the
+   mouse onto the shared MediaPipe landmarks of that frame (``..._mediapipe.json``, read as
+   ``tests/test_fit_data.py`` does), a few pointer moves each, timing every pointer move →
+   new composited ``<img>`` in the page; then checks that the key file holds the twelve
+   targets where they were dropped (video pixels) and that the pose it holds projects
+   within 5 px RMS of the drop points (computed here, from the file);
+3. picks a limb's end handle and presses F: the 3D (top) view changes, the handles' pixels
+   do not;
+4. steps a frame with the keyboard and back;
+5. reloads the page and runs the notebook again: the targets are back where they were
+   dropped (the old editor, still open in the kernel, is closed by the new one: no error);
+6. closes the editor from a new cell: it greys out and says so.
+
+It runs with JupyterLab's ``commsOverSubshells`` ``"disabled"`` and ``"perCommTarget"``.
+The drag latency (median, p90) goes to the "browser timings" section of pytest's summary.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import statistics
+from pathlib import Path
+
+import numpy as np
+import pytest
+from playwright.sync_api import expect
+
+from humocap import Skeleton
+from humocap.camera import Camera
+from humocap.fit.landmarks import targets_from_mediapipe
+from humocap.io.keyframes import load
+from humocap.skeleton import forward_kinematics
+from humocap.widgets.editor import CLOSED_NOTICE
+
+from .harness import (
+    HarnessError,
+    button,
+    html_widget,
+    image,
+    notebook_state,
+    output_area,
+    percentile,
+    reload_and_reopen,
+    run_all_cells,
+    wait_for_json,
+    wait_image_change,
+    wait_kernel_idle,
+)
+from .harness import open_notebook as open_nb
+
+pytestmark = pytest.mark.browser
+
+HERE = Path(__file__).resolve().parent
+NOTEBOOK = HERE / "handles_editor.ipynb"
+KEYS_FILE = "handles.humocap.json"
+FRAME = 117                  # every one of the twelve landmarks is visible (MediaPipe visibility ≥ 0.5)
+N_FRAMES = 205
+VIDEO_SIZE = (1280, 720)
+DISPLAY_SIZE = (960, 540)    # the notebook's max_width=960
+VIEWPORT = (1366, 768)
+#: The order a person might take: the torso, then each limb from its end.
+JOINTS = ["l_shoulder", "r_shoulder", "l_hip", "r_hip", "l_wrist", "l_elbow", "r_wrist", "r_elbow",
+          "l_ankle", "l_knee", "r_ankle", "r_knee"]
+STEPS = 4                    # pointer moves per drag, each waiting for its image
+RMS_BUDGET_PX = 5.0
+LATENCY_TARGET_MS = 100.0    # issue 10: pointer move → new composited image, median
+#: What fails the test: a broken update path (a lost wake-up, a render per second), not a
+#: slow, shared machine (the median is printed against the target above).
+LATENCY_BUDGET_MS = 2000.0
+WAIT_S = 60.0
+
+
+@pytest.fixture(scope="module")
+def street(shared_data):
+    video = shared_data / "video" / "openpose_examples_media_video.avi"
+    marks = json.loads((shared_data / "video" / "openpose_examples_media_video_mediapipe.json").read_text())
+    targets = targets_from_mediapipe(marks["landmark_names"], marks["frames"][FRAME],
+                                     camera=Camera.default(*VIDEO_SIZE))
+    missing = [j for j in JOINTS if j not in targets]
+    assert not missing, f"frame {FRAME}: MediaPipe does not see {missing}"
+    return video, {j: np.array(targets[j]) for j in JOINTS}
+
+
+@pytest.fixture(scope="module")
+def handles_lab(lab_for, street):
+    lab = lab_for(NOTEBOOK)
+    link = lab.root_dir / "street.avi"
+    if not link.exists():
+        os.symlink(street[0], link)
+    return lab
+
+
+@pytest.fixture
+def browser_context(playwright, tmp_path):
+    """At 1366×768, the smallest screen issue 16 asks the editor to fit."""
+    from . import harness
+    context = harness.launch_chromium(playwright, tmp_path / "chromium-profile", viewport=VIEWPORT)
+    yield context
+    context.close()
+
+
+# --------------------------------------------------------------------------- pixels
+
+
+def to_display(uv_video):
+    """Video pixels → the editor's 960×540 copy (pixel edges scale: camera.py's convention)."""
+    return (np.asarray(uv_video, float) + 0.5) * DISPLAY_SIZE[0] / VIDEO_SIZE[0] - 0.5
+
+
+def to_video(uv_display):
+    return (np.asarray(uv_display, float) + 0.5) * VIDEO_SIZE[0] / DISPLAY_SIZE[0] - 0.5
+
+
+class Stage:
+    """The canvas's image on the page: image pixels ↔ CSS pixels, from its bounding box."""
+
+    def __init__(self, page):
+        self.page = page
+        self.locator = output_area(page).locator(".hc-stage").first
+        self.box = self.locator.bounding_box()
+
+    def css(self, uv_display):
+        u, v = uv_display
+        b = self.box
+        return (b["x"] + (u + 0.5) * b["width"] / DISPLAY_SIZE[0], b["y"] + (v + 0.5) * b["height"] / DISPLAY_SIZE[1])
+
+    def display(self, xy):
+        x, y = xy
+        b = self.box
+        return np.array([(x - b["x"]) * DISPLAY_SIZE[0] / b["width"] - 0.5,
+                         (y - b["y"]) * DISPLAY_SIZE[1] / b["height"] - 0.5])
+
+
+_HANDLES_JS = """() => Array.from(document.querySelectorAll('.hc-handle'), g => ({
+  name: g.dataset.name, u: g.dataset.u === undefined ? null : +g.dataset.u,
+  v: g.dataset.v === undefined ? null : +g.dataset.v,
+  tu: g.dataset.tu === undefined ? null : +g.dataset.tu, tv: g.dataset.tv === undefined ? null : +g.dataset.tv,
+  target: g.classList.contains('hc-has-target')}))"""
+
+#: A point of the handle's circle that the pointer hits first (other handles may cover part of it).
+_GRAB_JS = """([name, r]) => {
+  const g = Array.from(document.querySelectorAll('.hc-handle')).find(h => h.dataset.name === name);
+  const c = g.querySelector('circle').getBoundingClientRect();
+  const cx = c.left + c.width / 2, cy = c.top + c.height / 2;
+  for (const [dx, dy] of [[0, 0], [r, 0], [-r, 0], [0, r], [0, -r], [r, r], [-r, -r], [r, -r], [-r, r]]) {
+    const hit = document.elementFromPoint(cx + dx, cy + dy);
+    if (hit && g.contains(hit)) return {x: cx + dx, y: cy + dy, cx, cy};
+  }
+  return null;
+}"""
+
+_DEPTH_JS = """() => Array.from(document.querySelectorAll('.hc-depth line.hc-dbone'), l => ({
+  preview: l.classList.contains('hc-preview'), xy: ['x1', 'y1', 'x2', 'y2'].map(a => +l.getAttribute(a))}))"""
+
+
+def handles(page) -> dict:
+    return {h["name"]: h for h in page.evaluate(_HANDLES_JS)}
+
+
+def wait_answered(page, timeout=WAIT_S):
+    """Until the kernel has answered every handle move the page sent (``data-seq`` ≥ ``data-sent``)."""
+    page.wait_for_function(
+        "() => { const s = document.querySelector('.hc-svg'); return s && +(s.dataset.seq || -1) >= "
+        "+(s.dataset.sent || -1); }", timeout=timeout * 1000)
+
+
+def install_move_clock(page):
+    page.evaluate("""() => { if (window.__hcMoves) return; window.__hcMoves = [];
+      document.addEventListener('pointermove', e => window.__hcMoves.push(performance.now()), true); }""")
+
+
+def last_move(page) -> float:
+    return page.evaluate("() => window.__hcMoves[window.__hcMoves.length - 1]")
+
+
+def drag(page, stage, name, drop_display, latencies):
+    """Press ``name``'s handle, move it in STEPS pointer moves so that its centre ends on
+    ``drop_display`` (display pixels), each move waiting for a new image; release."""
+    grab = page.evaluate(_GRAB_JS, [name, 4])
+    assert grab is not None, f"the handle of {name} is covered by others everywhere"
+    offset = np.array([grab["x"] - grab["cx"], grab["y"] - grab["cy"]])
+    start = np.array([grab["x"], grab["y"]])
+    end = np.array(stage.css(drop_display)) + offset
+    img = image(page)
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, STEPS + 1):
+        previous = img.get_attribute("src")
+        page.mouse.move(*(start + (end - start) * k / STEPS))
+        t = last_move(page)
+        change = wait_image_change(page, img, previous, timeout=WAIT_S, pressed_at=t)
+        latencies.append(change.load_ms)
+    page.mouse.up()
+    wait_answered(page)
+    return end - offset                     # where the handle's centre was dropped (CSS)
+
+
+def run_new_cell(page, code: str) -> dict:
+    """Add a code cell at the end of the notebook and run it; return the notebook state."""
+    page.evaluate("""async (code) => {
+      const app = window.jupyterapp, nb = app.shell.currentWidget.content;
+      const n = nb.widgets.length;
+      nb.model.sharedModel.insertCell(n, {cell_type: 'code', source: code});
+      nb.activeCellIndex = n;
+      await app.commands.execute('notebook:run-cell');
+    }""", code)
+    return wait_kernel_idle(page, WAIT_S)
+
+
+def frame_label(page):
+    return html_widget(page, rf"^\s*\d+ / {N_FRAMES - 1} · ")
+
+
+def in_viewport(box) -> bool:
+    return (box is not None and box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= VIEWPORT[0] + 1
+            and box["y"] + box["height"] <= VIEWPORT[1] + 1)
+
+
+def projected_joints(keys_path: Path) -> dict:
+    """The key's joints projected by the key file's camera (video pixels), computed here."""
+    ks = load(keys_path)
+    pose = ks[FRAME]
+    _, tf = forward_kinematics(ks.skeleton, pose.root_position, pose.rotations)
+    cam = Camera.from_dict(ks.camera)
+    uv = cam.project(tf[:, :3, 3])
+    return {j: uv[ks.skeleton.index(j)] for j in JOINTS}
+
+
+# --------------------------------------------------------------------------- the test
+
+
+def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, street, comms, page,
+                                                              browser_metrics, stopwatch):
+    _, landmarks = street
+    keys_path = handles_lab.root_dir / KEYS_FILE
+    assert not keys_path.exists()
+
+    open_nb(page, handles_lab, NOTEBOOK.name)
+    state = run_all_cells(page, timeout=180)
+    assert state["stderr"] == [], state["stderr"]
+    img = image(page)
+    expect(img).to_have_attribute("src", re.compile(r"^blob:"), timeout=WAIT_S * 1000)
+    expect(frame_label(page)).to_contain_text(f"{FRAME} / {N_FRAMES - 1}", timeout=WAIT_S * 1000)
+    page.wait_for_function(f"() => document.querySelectorAll('.hc-handle').length >= {len(JOINTS)}",
+                           timeout=WAIT_S * 1000)
+    kernel_said = output_area(page).filter(has_text="handles editor ready").inner_text(timeout=WAIT_S * 1000)
+    browser_metrics(kernel_said.strip())
+
+    # -- 1. the frame and the flip control together on a 1366×768 screen
+    stage_loc = output_area(page).locator(".hc-stage").first
+    stage_loc.scroll_into_view_if_needed()
+    page.wait_for_timeout(300)
+    flip_button = button(page, "Flip depth")
+    assert in_viewport(stage_loc.bounding_box()), stage_loc.bounding_box()
+    assert in_viewport(flip_button.bounding_box()), (stage_loc.bounding_box(), flip_button.bounding_box())
+    output_area(page).locator(".hc-sites input").uncheck()       # joints only: sites sit on them
+
+    # -- 2. twelve drags onto the landmarks
+    stage = Stage(page)
+    assert stage.box["width"] < DISPLAY_SIZE[0], "the image is scaled in the page (the mapping is tested)"
+    install_move_clock(page)
+    latencies: list[float] = []
+    load_before = os.getloadavg()
+    dropped = {}
+    for name in JOINTS:
+        css = drag(page, stage, name, to_display(landmarks[name]), latencies)
+        dropped[name] = to_video(stage.display(css))              # where it went, as the page drew it
+    load_after = os.getloadavg()
+    median, p90 = statistics.median(latencies), percentile(latencies, 90)
+    browser_metrics(f"comms {comms}: pointer move -> new composited image over {len(latencies)} moves "
+                    f"({len(JOINTS)} drags): median {median:.1f} ms (target {LATENCY_TARGET_MS:.0f}), "
+                    f"p90 {p90:.1f} ms, max {max(latencies):.1f} ms; load average {load_before[0]:.2f} "
+                    f"before, {load_after[0]:.2f} after")
+    print(f"\ndrag latency (comms {comms}): median {median:.1f} ms, p90 {p90:.1f} ms, n {len(latencies)}")
+
+    wait_for_json(keys_path, WAIT_S, lambda d: any(k["frame"] == FRAME and set(k.get("targets", {})) == set(JOINTS)
+                                                   for k in d["keys"]), f"the key of {FRAME} with twelve targets")
+    ks = load(keys_path)
+    targets = ks.targets(FRAME)
+    assert set(targets) == set(JOINTS)
+    for name in JOINTS:
+        assert np.hypot(*(np.array(targets[name].uv) - dropped[name])) < 0.05, name   # stored as dropped
+        assert np.hypot(*(dropped[name] - landmarks[name])) < 2.0, name              # dropped on the landmark
+    joints = projected_joints(keys_path)
+    res = np.array([np.hypot(*(joints[j] - dropped[j])) for j in JOINTS])
+    rms = float(np.sqrt(np.mean(res ** 2)))
+    browser_metrics(f"comms {comms}: model joints vs drop points, RMS {rms:.2f} px (video pixels), worst "
+                    f"{JOINTS[int(res.argmax())]} {res.max():.2f} px")
+    assert rms <= RMS_BUDGET_PX, {j: round(float(r), 2) for j, r in zip(JOINTS, res)}
+    shown = handles(page)                                          # the handles agree with the file
+    for j in JOINTS:
+        assert np.hypot(*(to_video([shown[j]["u"], shown[j]["v"]]) - joints[j])) < 0.1, j
+        assert shown[j]["target"]
+    expect(html_widget(page, r"^\s*1 key · 12 targets · RMS")).to_have_count(1, timeout=WAIT_S * 1000)
+
+    # -- 3. flip a limb: the top view changes, the pixels do not
+    flipped = None
+    for end in ("l_ankle", "r_ankle", "l_knee", "r_knee", "l_wrist", "r_wrist", "l_elbow", "r_elbow"):
+        grab = page.evaluate(_GRAB_JS, [end, 4])
+        if grab is None:
+            continue
+        page.mouse.click(grab["x"], grab["y"])                     # selects it: its limb goes to "limb"
+        label = output_area(page).locator(".hc-dlabel")
+        try:
+            expect(label).not_to_have_text(re.compile(r"^seen from above$"), timeout=WAIT_S * 1000)
+            page.wait_for_function("() => /dashed|no exact/.test(document.querySelector('.hc-dlabel').textContent)",
+                                   timeout=WAIT_S * 1000)
+        except Exception as err:  # noqa: BLE001 - said below if no limb flips
+            raise HarnessError(f"no depth preview after picking {end}: {err}") from None
+        if "dashed" in (label.text_content() or ""):
+            flipped = (label.text_content() or "").split(":")[0]
+            break
+    assert flipped is not None, "no limb of the fitted pose has an exact other branch"
+    before_uv, before_depth = handles(page), page.evaluate(_DEPTH_JS)
+    depth_text = page.evaluate("() => JSON.stringify(Array.from(document.querySelectorAll('.hc-depth line'), "
+                               "l => l.getAttribute('x2')))")
+    previous = img.get_attribute("src")
+    page.keyboard.press("f")
+    wait_image_change(page, img, previous, timeout=WAIT_S)
+    expect(html_widget(page, f"flipped {flipped}")).to_have_count(1, timeout=WAIT_S * 1000)
+    page.wait_for_function("before => JSON.stringify(Array.from(document.querySelectorAll('.hc-depth line'), "
+                           "l => l.getAttribute('x2'))) !== before", arg=depth_text, timeout=WAIT_S * 1000)
+    after_uv, after_depth = handles(page), page.evaluate(_DEPTH_JS)
+    for j in Skeleton.humanoid().joint_names:
+        du = abs(after_uv[j]["u"] - before_uv[j]["u"]) + abs(after_uv[j]["v"] - before_uv[j]["v"])
+        assert du < 0.05, (j, before_uv[j], after_uv[j])         # the same pixels...
+    def solid(lines):
+        return [line["xy"] for line in lines if not line["preview"]]
+
+    moved = float(np.abs(np.subtract(solid(after_depth), solid(before_depth))).max())
+    assert moved > 1.0, "the top view did not change"             # ... another depth
+    browser_metrics(f"comms {comms}: flipped {flipped}: top view moved {moved:.1f} px, handles unchanged")
+    wait_for_json(keys_path, WAIT_S, lambda d: any(k["frame"] == FRAME and flipped in k.get("branches", {})
+                                                   for k in d["keys"]), f"the pinned branch of {flipped}")
+
+    # -- 4. the keyboard on the focused frame
+    previous = img.get_attribute("src")
+    page.keyboard.press("ArrowRight")
+    wait_image_change(page, img, previous, timeout=WAIT_S)
+    expect(frame_label(page)).to_contain_text(f"{FRAME + 1} / {N_FRAMES - 1}", timeout=WAIT_S * 1000)
+    previous = img.get_attribute("src")
+    page.keyboard.press("ArrowLeft")
+    wait_image_change(page, img, previous, timeout=WAIT_S)
+    expect(frame_label(page)).to_contain_text(f"{FRAME} / {N_FRAMES - 1}", timeout=WAIT_S * 1000)
+
+    # -- 5. reload, run again: the targets are back where they were dropped
+    reload_and_reopen(page, handles_lab, NOTEBOOK.name)
+    state = run_all_cells(page, timeout=180)
+    assert state["errors"] == [] and state["stderr"] == [], state
+    page.wait_for_function(f"() => document.querySelectorAll('.hc-handle.hc-has-target').length === {len(JOINTS)}",
+                           timeout=WAIT_S * 1000)
+    output_area(page).locator(".hc-stage").first.scroll_into_view_if_needed()
+    shown = handles(page)
+    for j in JOINTS:
+        assert np.hypot(*(to_video([shown[j]["tu"], shown[j]["tv"]]) - dropped[j])) < 0.02, j
+    expect(frame_label(page)).to_contain_text(f"{FRAME} / {N_FRAMES - 1} · ", timeout=WAIT_S * 1000)
+
+    # -- 6. close it from a cell: greyed out, says so, ignores the mouse
+    state = run_new_cell(page, "editor.close()")
+    assert state["errors"] == [], state["errors"]
+    veil = output_area(page).locator(".hc-veil").first
+    expect(veil).to_be_visible(timeout=WAIT_S * 1000)
+    expect(veil).to_have_text(CLOSED_NOTICE)
+    expect(output_area(page).locator(".hc-root.hc-closed")).to_have_count(1)
+    expect(html_widget(page, re.escape(CLOSED_NOTICE))).to_have_count(1, timeout=WAIT_S * 1000)
+
+    assert page.humocap_log.offsite_requests == []
+    assert page.humocap_log.errors == [], page.humocap_log.errors
+    assert notebook_state(page)["errors"] == []
+    assert median < LATENCY_BUDGET_MS, f"median pointer move -> image {median:.0f} ms"
+    browser_metrics(f"whole test {stopwatch():.1f} s")
