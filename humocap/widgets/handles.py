@@ -138,6 +138,10 @@ class Handles:
         xz = full.to_camera(joints)[:, [0, 2]]
         limb = self.limb_picker.value if self.limb_picker is not None else None
         preview, label = None, "seen from above"
+        if ed.session.dragging is not None:      # mid-drag: the pose changes under the pointer
+            old = ed.image.depth or {}
+            preview, label = None, old.get("label", label)
+            limb = None
         if limb is not None:
             try:                                  # what Flip would do (exactly the same pixels)
                 other = flip(pose, limb, sk, full)
