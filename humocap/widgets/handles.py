@@ -13,7 +13,7 @@ status line.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 import ipywidgets as W
 import numpy as np
@@ -23,9 +23,6 @@ from ..fit import branch, flip
 from ..skeleton import Skeleton, forward_kinematics
 from ..targets import limb_names, scale_pixels, target_residuals
 from .canvas import side_of
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .editor import PoseEditor
 
 __all__ = ["Handles", "limb_ends"]
 
@@ -61,7 +58,7 @@ class Handles:
         The limb the flip control acts on (picking a handle picks the limb it ends).
     """
 
-    def __init__(self, editor: PoseEditor):
+    def __init__(self, editor: Any):   # the PoseEditor it serves
         self.editor = editor
         sk = editor.skeleton
         self.ends = limb_ends(sk)
