@@ -254,3 +254,26 @@ def test_several_slider_groups_open_at_once(editor):
     editor.joint_picker.value = "r_knee"
     open_groups = {t for t, acc in editor.group_boxes.items() if acc.selected_index == 0}
     assert {"Body", "Left arm", "Right leg"} <= open_groups
+
+
+def test_an_open_3d_view_follows_the_pose_and_is_let_go_once_closed(editor):
+    class View:                                  # what the editor asks of a humocap.view3d.View3D
+        def __init__(self):
+            self.shown, self.closed = [], False
+
+        def update(self, transforms, *, wait=True):
+            if self.closed:
+                raise RuntimeError("View3D: the view is closed")
+            assert wait is False                 # never blocks the render thread
+            self.shown.append(np.array(transforms))
+
+    view = editor._view3d = View()
+    editor.sliders["l_knee.x"].value = 45
+    editor.wait()
+    pose = editor.session.pose
+    _, tf = forward_kinematics(editor.skeleton, pose.root_position, pose.rotations)
+    np.testing.assert_allclose(view.shown[-1], tf)
+    view.closed = True
+    editor.sliders["l_knee.x"].value = 50
+    editor.wait()
+    assert editor._view3d is None

@@ -403,6 +403,7 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
     def _on_joint_picked(self, name: str) -> None:
         if self._closed:
             return
+        self._clear_notice()
         self._open_group(self._group_of.get(name))
         self._touch(name)
         self._remember_view()
@@ -556,6 +557,7 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
             self._handles.show(pose, camera, seq)
         except HumocapError as exc:
             self._render_error = exc
+        self._follow_in_3d(pose)
         self._renders += 1
         if self._status_version != self.session.version:   # off the hot path: after the image
             self._update_status()

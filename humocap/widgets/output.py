@@ -81,8 +81,24 @@ class EditorOutput:
         return bar
 
     def view_3d(self):
-        """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth."""
+        """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth.
+
+        It follows the editor: every pose shown on the frame (a slider, a drag, a flip, another
+        frame) is shown there too, until it is closed or another 3D view is made."""
         from ..view3d import interactive_view  # trame, anywidget: loaded on first use
         pose = self.session.pose
         _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
-        return interactive_view(self.skeleton, tf, camera=self.camera)
+        view = interactive_view(self.skeleton, tf, camera=self.camera)
+        self._view3d = view
+        return view
+
+    def _follow_in_3d(self, pose) -> None:
+        """On the render thread: show ``pose`` in the open 3D view (coalesced, no wait)."""
+        view = getattr(self, "_view3d", None)
+        if view is None:
+            return
+        _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
+        try:
+            view.update(tf, wait=False)
+        except RuntimeError:                  # the user closed it
+            self._view3d = None
