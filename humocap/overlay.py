@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._validation import check_frame
+from .body_terms import side_rgb
 from .camera import Camera
 from .errors import HumocapError
 from .motion import Motion
@@ -48,9 +49,9 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.overlay needs OpenCV: pip install 'humocap[video]'") from exc
 
 __all__ = ["OVERLAY_VIEWS", "SKELETON_COLOR", "check_opacity", "composite", "draw_pose", "draw_skeleton",
-           "encode_jpeg", "export_overlay", "resize", "side_colors"]
+           "encode_jpeg", "export_overlay", "figure_colors", "resize", "side_colors"]
 
-#: The stick figure's default colour, RGB.
+#: :func:`draw_skeleton`'s default colour, RGB (the editor and exports draw in :func:`figure_colors`).
 SKELETON_COLOR = (255, 200, 0)
 #: What :func:`draw_pose` and :func:`export_overlay` can draw: the stick figure or the shaded model.
 OVERLAY_VIEWS = ("skeleton", "mesh")
@@ -76,6 +77,14 @@ def side_colors(skeleton: Skeleton, color: npt.ArrayLike) -> np.ndarray:
         if tint is not None:
             out[j] = (1 - _TINT_AMOUNT) * base + _TINT_AMOUNT * tint * scale
     return out
+
+
+def figure_colors(skeleton: Skeleton, bgr: bool = False) -> np.ndarray:
+    """The stick figure's colours of :func:`draw_pose` and :func:`export_overlay`, ``(J, 3)``
+    uint8: the legend's left / right / midline colours (:data:`humocap.body_terms.SIDE_COLORS`),
+    in BGR order with ``bgr=True``."""
+    rgb = side_rgb(skeleton, uint8=True)
+    return np.ascontiguousarray(rgb[:, ::-1]) if bgr else rgb
 
 
 def check_opacity(opacity: object) -> float:
@@ -176,18 +185,36 @@ def draw_skeleton(frame_rgb: npt.ArrayLike, points_2d: npt.ArrayLike, parents: n
         colors = np.tile(colors, (len(pts), 1))
     if colors.shape != (len(pts), 3):
         raise HumocapError(f"color: expected an RGB triple or ({len(pts)}, 3), got shape {colors.shape}")
-    shift = 4                                    # sub-pixel coordinates: 1/16 px
-    ok = np.all(np.isfinite(pts), axis=1)
-    fixed = np.round(np.clip(np.where(ok[:, None], pts, 0), -1e5, 1e5) * (1 << shift)).astype(np.int64)
-    p = [tuple(map(int, xy)) for xy in fixed]
-    c = [tuple(map(float, rgb)) for rgb in colors]
-    for j, pj in enumerate(par.tolist()):
-        if pj >= 0 and ok[j] and ok[pj]:
-            cv2.line(out, p[pj], p[j], c[j], int(thickness), cv2.LINE_AA, shift)
-    if joint_radius > 0:
-        for j in np.flatnonzero(ok):
-            cv2.circle(out, p[j], int(joint_radius) << shift, c[j], -1, cv2.LINE_AA, shift)
+    _StickFigure(par, colors, thickness, joint_radius).draw(out, pts)
     return out
+
+
+class _StickFigure:
+    """The drawing of :func:`draw_skeleton`, its arguments checked and converted once (an
+    export draws thousands of frames with the same bones and colours), drawn in place."""
+
+    SHIFT = 4                                    # sub-pixel coordinates: 1/16 px
+
+    def __init__(self, parents: np.ndarray, colors: np.ndarray, thickness: int, joint_radius: int):
+        par = parents.tolist()
+        self.bones = [(pj, j) for j, pj in enumerate(par) if pj >= 0]
+        self.colors = [tuple(map(float, rgb)) for rgb in colors]
+        self.thickness, self.radius = int(thickness), int(joint_radius) << self.SHIFT
+
+    def draw(self, image: np.ndarray, points: np.ndarray) -> None:
+        """Draw on ``image`` (changed) the figure of ``points`` (J, 2); NaN rows left out."""
+        shift, c = self.SHIFT, self.colors
+        ok = np.isfinite(points).all(axis=1)
+        fixed = np.round(np.clip(np.where(ok[:, None], points, 0), -1e5, 1e5) * (1 << shift)).astype(np.int64)
+        p = list(map(tuple, fixed.tolist()))
+        okl = ok.tolist()
+        for pj, j in self.bones:
+            if okl[j] and okl[pj]:
+                cv2.line(image, p[pj], p[j], c[j], self.thickness, cv2.LINE_AA, shift)
+        if self.radius > 0:
+            for j, good in enumerate(okl):
+                if good:
+                    cv2.circle(image, p[j], self.radius, c[j], -1, cv2.LINE_AA, shift)
 
 
 def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, positions: np.ndarray,
@@ -200,7 +227,7 @@ def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, 
     frame : ndarray, shape (H, W, 3), uint8
         RGB (BGR with ``bgr=True``), of ``camera``'s size.
     view : {"skeleton", "mesh"}
-        The stick figure in :data:`SKELETON_COLOR` (OpenCV; any thread), or the shaded
+        The stick figure in :func:`figure_colors` (OpenCV; any thread), or the shaded
         model rendered by ``scene`` (on the scene's thread).
     camera : Camera
         The view the model is drawn through.
@@ -217,8 +244,7 @@ def draw_pose(frame: np.ndarray, view: str, camera: Camera, skeleton: Skeleton, 
         The frame, and so the result, is in OpenCV's BGR order.
     """
     if view == "skeleton":
-        return draw_skeleton(frame, camera.project(positions), skeleton.parents,
-                             color=SKELETON_COLOR[::-1] if bgr else SKELETON_COLOR)
+        return draw_skeleton(frame, camera.project(positions), skeleton.parents, color=figure_colors(skeleton, bgr))
     if view != "mesh":
         raise HumocapError(f"view: expected one of {OVERLAY_VIEWS}, got {view!r}")
     if scene.camera != camera:
@@ -328,6 +354,10 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
                                f"got {motion.n_frames}")
         skeleton = motion.skeleton
         positions, transforms = motion.forward_kinematics()
+        figure = points = None
+        if view == "skeleton":          # the stick figure of draw_pose, its set-up done once
+            figure = _StickFigure(np.asarray(skeleton.parents), figure_colors(skeleton, bgr=True), 2, 3)
+            points = camera.project(positions.reshape(-1, 3)).reshape(total, len(skeleton), 2)
 
         def frames():     # iterated by write_video on this thread, once its own checks have passed
             if progress is not None:
@@ -336,8 +366,14 @@ def export_overlay(video: str | os.PathLike | VideoSource, motion: Motion, camer
             try:
                 with contextlib.closing(source.frames(size=camera.size, bgr=True)) as stream:
                     for f, image in enumerate(stream):
-                        yield draw_pose(image, view, camera, skeleton, positions[f], transforms[f],
-                                        scene=scene, opacity=alpha, bgr=True)
+                        if figure is not None:      # in place: each decoded frame is a new array
+                            if not image.flags.writeable:
+                                image = image.copy()
+                            figure.draw(image, points[f])
+                            yield image
+                        else:
+                            yield draw_pose(image, view, camera, skeleton, positions[f], transforms[f],
+                                            scene=scene, opacity=alpha, bgr=True)
                         if progress is not None and (f % _PROGRESS_EVERY == _PROGRESS_EVERY - 1 or f == total - 1):
                             progress(f + 1, total)
             finally:
