@@ -7,8 +7,9 @@ import logging
 import numpy as np
 import pytest
 
+from humocap.body_terms import COLOR_LEGEND
 from humocap.errors import HumocapError
-from humocap.widgets.canvas import ACTIONS, COMMANDS, SHORTCUTS, FrameCanvas, side_of
+from humocap.widgets.canvas import ACTIONS, COMMANDS, SHORTCUTS, FrameCanvas
 
 NAMES = ("HumanoidRoot", "l_elbow", "r_knee", "skull_vertex_pt")
 
@@ -47,9 +48,11 @@ def test_points_are_sent_with_side_target_pin_and_residual(canvas):
     assert canvas.size == [640, 360] and canvas.max_width == 480
 
 
-def test_sides_follow_the_h_anim_prefixes():
-    assert [side_of(n) for n in ("l_wrist", "r_digit2_pt", "vl5", "sellion_pt")] == ["left", "right", "centre",
-                                                                                     "centre"]
+def test_the_sides_are_drawn_in_the_legends_colours():
+    c = FrameCanvas(10, 10)
+    assert c.legend == [[e.hex, e.text] for e in COLOR_LEGEND]
+    for e in COLOR_LEGEND:
+        assert f".hc-{e.side} .hc-dot" in c._css and e.hex in c._css
 
 
 def test_bad_points_are_refused_naming_what(canvas):

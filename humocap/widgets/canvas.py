@@ -43,9 +43,10 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.widgets needs anywidget: pip install 'humocap[notebook]'") from exc
 
+from ..body_terms import COLOR_LEGEND, side_of
 from ..errors import HumocapError
 
-__all__ = ["FrameCanvas", "ACTIONS", "SHORTCUTS", "COMMANDS", "side_of"]
+__all__ = ["FrameCanvas", "ACTIONS", "SHORTCUTS", "COMMANDS"]
 
 log = logging.getLogger(__name__)
 
@@ -76,12 +77,6 @@ COMMANDS = tuple(dict.fromkeys(c for _, c, _, _ in SHORTCUTS))
 
 _HELP = ("Drag a handle to move that joint; right-click a handle to pin, unpin or clear its target. "
          "Click the image first, then: " + "; ".join(f"{shown} {what}" for _, _, shown, what in SHORTCUTS))
-
-
-def side_of(name: str) -> str:
-    """``"left"``, ``"right"`` or ``"centre"``: the side of the body a point is on, by its
-    H-Anim name (``l_`` / ``r_`` prefixes)."""
-    return "left" if name.startswith("l_") else "right" if name.startswith("r_") else "centre"
 
 
 def _finite(value: object, what: str) -> float:
@@ -145,6 +140,13 @@ function render({ model, el }) {
   sitesCheck.checked = true;
   sitesBox.appendChild(document.createTextNode(' sites'));
   sitesCheck.addEventListener('change', () => root.classList.toggle('hc-nosites', !sitesCheck.checked));
+  const legend = html('span', 'hc-legend', bar);
+  legend.title = 'the colours of the handles, the stick figure and the mesh';
+  for (const [hex, text] of model.get('legend') || []) {
+    const item = html('span', '', legend);
+    html('span', 'hc-swatch', item).style.background = hex;
+    item.appendChild(document.createTextNode(text));
+  }
   const help = html('span', 'hc-help', bar, '?');
   const depth = svg('svg', { class: 'hc-depth', viewBox: '0 0 160 160' }, bar);
   depth.appendChild(svg('title', {})).textContent = 'seen from above: the camera is below, depth goes up';
@@ -411,10 +413,7 @@ _CSS = """
 .hc-site .hc-dot { fill-opacity: 0.2; stroke-width: 1.5px; }
 .hc-has-target .hc-dot { fill-opacity: 0.75; }
 .hc-pinned .hc-dot { stroke: #fff; stroke-width: 3.5px; fill-opacity: 0.95; }
-.hc-sel .hc-dot { stroke: #fff; stroke-dasharray: 3 2; }
-.hc-left .hc-dot, .hc-left.hc-cross, .hc-left.hc-tline { fill: #4073f2; stroke: #4073f2; }
-.hc-right .hc-dot, .hc-right.hc-cross, .hc-right.hc-tline { fill: #f24d40; stroke: #f24d40; }
-.hc-centre .hc-dot, .hc-centre.hc-cross, .hc-centre.hc-tline { fill: #ffc800; stroke: #ffc800; }
+.hc-handle.hc-sel .hc-dot { stroke: #fff; stroke-dasharray: 3 2; }
 .hc-pinned.hc-left .hc-dot, .hc-pinned.hc-right .hc-dot, .hc-pinned.hc-centre .hc-dot { stroke: #fff; }
 .hc-tline { stroke-width: 1px; stroke-dasharray: 4 3; vector-effect: non-scaling-stroke; fill: none; }
 .hc-cross { stroke-width: 2px; vector-effect: non-scaling-stroke; fill: none; }
@@ -433,17 +432,24 @@ _CSS = """
 .hc-button, .hc-menu-item { font: 12px sans-serif; padding: 1px 6px; cursor: pointer; }
 .hc-help { display: inline-block; width: 1.4em; height: 1.4em; border-radius: 50%; background: #ddd; text-align: center;
            cursor: help; font-weight: bold; }
-.hc-depth { width: 96px; height: 96px; border: 1px solid #ccc; background: #fafafa; margin-left: auto; }
+.hc-depth { width: 96px; height: 96px; border: 1px solid #ccc; background: #333; margin-left: auto; }
 .hc-dbone { stroke-width: 2px; }
-.hc-dbone.hc-left { stroke: #4073f2; } .hc-dbone.hc-right { stroke: #f24d40; } .hc-dbone.hc-centre { stroke: #b08a00; }
 .hc-preview { stroke-dasharray: 3 2; opacity: 0.7; }
-.hc-dlabel { font: 10px sans-serif; fill: #333; }
+.hc-dlabel { font: 10px sans-serif; fill: #eee; }
+.hc-legend { display: inline-flex; gap: 6px; align-items: center; }
+.hc-swatch { display: inline-block; width: 0.8em; height: 0.8em; border-radius: 50%; margin-right: 2px;
+             vertical-align: -1px; }
 .hc-menu { position: absolute; display: none; z-index: 10; background: #fff; border: 1px solid #999;
            box-shadow: 2px 2px 6px rgba(0,0,0,.3); padding: 3px; line-height: 1.4; }
 .hc-menu-title { font: bold 11px monospace; padding: 2px 4px; }
 .hc-menu-item { display: block; width: 100%; text-align: left; border: 0; background: none; }
 .hc-menu-item:hover:not(:disabled) { background: #e6efff; }
 """
+
+
+# the sides' colours: the legend's (humocap.body_terms), as the stick figure and the mesh
+_CSS += "".join(f".hc-{e.side} .hc-dot, .hc-{e.side}.hc-cross, .hc-{e.side}.hc-tline, .hc-dbone.hc-{e.side} "
+                f"{{ fill: {e.hex}; stroke: {e.hex}; }}\n" for e in COLOR_LEGEND)
 
 
 class FrameCanvas(anywidget.AnyWidget):
@@ -482,13 +488,15 @@ class FrameCanvas(anywidget.AnyWidget):
     notice = traitlets.Unicode("").tag(sync=True)
     help = traitlets.Unicode(_HELP).tag(sync=True)
     keymap = traitlets.List().tag(sync=True)
+    legend = traitlets.List().tag(sync=True)
 
     def __init__(self, width: int, height: int, *, max_width: int | None = None, **kwargs):
         w, h = (int(_finite(x, name)) for x, name in ((width, "width"), (height, "height")))
         if w < 1 or h < 1:
             raise HumocapError(f"FrameCanvas: expected a size of at least 1×1 pixels, got {width}×{height}")
         super().__init__(size=[w, h], max_width=int(max_width or w),
-                         keymap=[[key, command] for key, command, _, _ in SHORTCUTS], **kwargs)
+                         keymap=[[key, command] for key, command, _, _ in SHORTCUTS],
+                         legend=[[e.hex, e.text] for e in COLOR_LEGEND], **kwargs)
         self._callbacks: dict[str, list[Callable]] = {"drag": [], "click": [], "action": [], "key": []}
         self._names: tuple[str, ...] = ()
         self.drag_seq = -1               # the last drag message handled (its "seq")

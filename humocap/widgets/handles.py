@@ -18,11 +18,11 @@ from typing import Any
 import ipywidgets as W
 import numpy as np
 
+from ..body_terms import side_of
 from ..errors import HumocapError
 from ..fit import branch, flip
 from ..skeleton import Skeleton, forward_kinematics
 from ..targets import limb_names, scale_pixels, target_residuals
-from .canvas import side_of
 
 __all__ = ["Handles", "limb_ends"]
 
