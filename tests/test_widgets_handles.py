@@ -277,3 +277,11 @@ def test_an_open_3d_view_follows_the_pose_and_is_let_go_once_closed(editor):
     editor.sliders["l_knee.x"].value = 50
     editor.wait()
     assert editor._view3d is None
+
+
+def test_the_sliders_say_in_body_terms_what_they_do(editor):
+    from humocap.body_terms import axis_term
+    assert editor.sliders["l_elbow.x"].tooltip.startswith(axis_term("l_elbow", "x").label + "\n")
+    assert "Left elbow" in editor.sliders["l_elbow.x"].tooltip
+    assert editor.sliders["HumanoidRoot.tz"].tooltip.startswith("Body · move toward camera")
+    assert all(s.tooltip for s in editor.sliders.values())              # none reads "null" any more

@@ -16,6 +16,7 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.widgets needs ipywidgets: pip install 'humocap[notebook]'") from exc
 
+from ..body_terms import axis_terms
 from ..interpolation import METHODS
 from .canvas import FrameCanvas
 
@@ -43,6 +44,10 @@ def slider_groups(skeleton) -> dict[str, list[str]]:
     if rest:
         out["Other joints"] = rest
     return out
+
+
+def _tip(term) -> str | None:
+    return None if term is None else f"{term.label}\n{term.tooltip}"
 
 
 class EditorLayout:
@@ -114,6 +119,7 @@ class EditorLayout:
         assist = self._handles.build_controls(button)
 
         groups = slider_groups(sk)
+        terms = axis_terms(sk)                    # what each slider does, in body terms (tooltips)
         self.sliders: dict[str, W.FloatSlider] = {}
         boxes = []
         slider_layout = W.Layout(width="100%")
@@ -126,6 +132,7 @@ class EditorLayout:
                     for axis, v in zip("xyz", sk.offsets[0]):
                         s = W.FloatSlider(float(v), min=float(v) - 5, max=float(v) + 5, step=0.005,
                                           description=f"body {axis} (m)", readout_format=".3f",
+                                          tooltip=_tip(terms.get(f"{name}.t{axis}")),
                                           continuous_update=True, layout=slider_layout,
                                           style={"description_width": "110px"})
                         s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
@@ -137,6 +144,7 @@ class EditorLayout:
                     lo = max(lo, -360.0) if np.isfinite(lo) else -360.0
                     hi = min(hi, 360.0) if np.isfinite(hi) else 360.0
                     s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
+                                      tooltip=_tip(terms.get(f"{name}.{axis}")),
                                       readout_format=".1f", continuous_update=True, layout=slider_layout,
                                       style={"description_width": "110px"})
                     s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
