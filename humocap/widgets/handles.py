@@ -105,7 +105,7 @@ class Handles:
                         lambda: self.flip(self.limb_picker.value))
         clear = button("clear_targets", "Clear targets", "eraser", "forget every target of this key",
                        lambda: self.act("clear_targets", ""))
-        return W.HBox([self.limb_picker, flip_b, clear], layout=W.Layout(flex_flow="row wrap"))
+        return W.VBox([self.limb_picker, W.HBox([flip_b, clear])])
 
     # ------------------------------------------------------------------ kernel → browser
     def show(self, pose, camera, seq: int = -1) -> None:

@@ -100,7 +100,7 @@ class EditorLayout:
                                         description="between keys", style={"description_width": "initial"})
         view = state.get("view", "mesh")
         self.view_picker = W.ToggleButtons(options=list(VIEWS), value=view if view in VIEWS else "mesh",
-                                           description="view", style={"button_width": "70px"})
+                                           description="view", style={"button_width": "86px"})
         self.opacity = W.FloatSlider(float(state.get("opacity", 0.8)), min=0.0, max=1.0, step=0.05,
                                      description="model opacity", style={"description_width": "initial"})
         cam = self.camera
@@ -134,7 +134,7 @@ class EditorLayout:
                                           description=f"body {axis} (m)", readout_format=".3f",
                                           tooltip=_tip(terms.get(f"{name}.t{axis}")),
                                           continuous_update=True, layout=slider_layout,
-                                          style={"description_width": "110px"})
+                                          style={"description_width": "128px"})
                         s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
                                   "value")
                         self.sliders[f"{name}.t{axis}"] = s
@@ -146,7 +146,7 @@ class EditorLayout:
                     s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
                                       tooltip=_tip(terms.get(f"{name}.{axis}")),
                                       readout_format=".1f", continuous_update=True, layout=slider_layout,
-                                      style={"description_width": "110px"})
+                                      style={"description_width": "128px"})
                     s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
                               "value")
                     self.sliders[f"{name}.{axis}"] = s
@@ -194,6 +194,8 @@ class EditorLayout:
                         W.HBox([find_keys, self.find_progress]), self.jump],
                        layout=W.Layout(flex="0 1 380px", min_width="300px", max_height="calc(100vh - 120px)",
                                        overflow="auto", padding="0 4px"))
+        for w in right.children:                  # a column with a height limit scrolls: never squeeze
+            w.layout.flex = "0 0 auto"
         self.widget = W.HBox([left, right], layout=W.Layout(width="100%", flex_flow="row wrap",
                                                             align_items="flex-start"))
 
