@@ -213,12 +213,17 @@ def test_a_click_on_the_image_is_kept_in_video_pixels(editor):
     assert editor._handles.last_click == pytest.approx(tuple(video_px((40.0, 30.5))))
 
 
-def test_a_bad_drop_is_said_and_the_editor_goes_on(editor):
+def test_a_bad_drop_is_said_and_the_drag_undone(editor):
     b = Browser(editor)
-    b.seq += 1
-    b.send(type="drag", point="l_wrist", u=500.0, v=30.0, final=True, seq=b.seq)   # off the image
-    assert "outside" in editor.status.value and editor.session.targets == {}
+    before = editor.session.pose
+    w = b.handle("l_wrist")
+    for u, final in [(w["u"] + 5, False), (w["u"] + 10, False), (500.0, True)]:   # the last off the image
+        b.seq += 1
+        b.send(type="drag", point="l_wrist", u=u, v=w["v"], final=final, seq=b.seq)
+    assert "outside" in editor.status.value and "the drag is undone" in editor.status.value
+    assert editor.session.targets == {} and editor.session.pose == before
     assert b.acks[-1] == {"type": "ack", "seq": b.seq}
+    assert b.handle("l_wrist")["u"] == pytest.approx(w["u"], abs=0.006)    # the handle is back too
 
 
 def test_an_editor_made_again_on_the_same_key_file_closes_the_old_one(clip, tmp_path):

@@ -251,7 +251,9 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
             target = self.keys_path.with_name(f"{stem}.mine-{n}.humocap.json")
             n += 1
         self.session.save_as(target)
+        self._forget_key_file()
         self.keys_path = self.session.path
+        self._take_over_key_file()
         self.notice = f"your keys are in {target.name}; the other editor's stay in the original file"
 
     # ------------------------------------------------------------------ the handles
@@ -265,7 +267,12 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
             self._handles.drag(point, u, v, final)
         except HumocapError as exc:
             self.notice = str(exc)
-            self._update_status()
+            if final:                             # let go there: the drag is abandoned
+                self.session.cancel_drag()
+                self.notice += "; the drag is undone"
+                self._after_keys_changed()
+            else:
+                self._update_status()
             return
         if final:
             self._after_keys_changed()            # the sliders follow once, on release
@@ -624,11 +631,14 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         finally:
             self._worker.close()
             self._show_closed(notice)
-            with _OPEN_LOCK:
-                key = os.path.realpath(self.keys_path)
-                ref = _OPEN_EDITORS.get(key)
-                if ref is not None and ref() is self:
-                    del _OPEN_EDITORS[key]
+            self._forget_key_file()
+
+    def _forget_key_file(self) -> None:
+        with _OPEN_LOCK:
+            key = os.path.realpath(self.keys_path)
+            ref = _OPEN_EDITORS.get(key)
+            if ref is not None and ref() is self:
+                del _OPEN_EDITORS[key]
 
     def _show_closed(self, notice: str) -> None:
         """Grey the widgets out (disabled) and say why, over the frame and in the status line."""
