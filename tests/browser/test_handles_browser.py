@@ -26,6 +26,7 @@ The drag latency (median, p90) goes to the "browser timings" section of pytest's
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import statistics
@@ -185,7 +186,8 @@ def last_move(page) -> float:
 
 def drag(page, stage, name, drop_display, latencies):
     """Press ``name``'s handle, move it in STEPS pointer moves so that its centre ends on
-    ``drop_display`` (display pixels), each move waiting for a new image; release."""
+    ``drop_display`` (display pixels), each move waiting for a new image and timed (pointer
+    move → that image's ``load``, both in the page); release."""
     grab = page.evaluate(_GRAB_JS, [name, 4])
     assert grab is not None, f"the handle of {name} is covered by others everywhere"
     offset = np.array([grab["x"] - grab["cx"], grab["y"] - grab["cy"]])
@@ -196,7 +198,9 @@ def drag(page, stage, name, drop_display, latencies):
     page.mouse.down()
     for k in range(1, STEPS + 1):
         previous = img.get_attribute("src")
-        page.mouse.move(*(start + (end - start) * k / STEPS))
+        # along the line, bowed 8 CSS px upwards: every move moves the handle (and the image
+        # changes) even when it is already near its drop point
+        page.mouse.move(*(start + (end - start) * k / STEPS + np.array([0.0, -8.0]) * math.sin(math.pi * k / STEPS)))
         t = last_move(page)
         change = wait_image_change(page, img, previous, timeout=WAIT_S, pressed_at=t)
         latencies.append(change.load_ms)
