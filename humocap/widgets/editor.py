@@ -1,21 +1,24 @@
 """PoseEditor: pose the humanoid over a video in JupyterLab.
 
-Select a frame, adjust the whole body's position and the joint angles with the sliders
-until the model lines up with the person, and the pose is recorded as the key of that
-frame (auto-key; or press "Set key").  Play back the interpolated motion over the video,
+Select a frame, drag the joints' handles on the frame to where the person's joints are
+(the model follows through the 2D fit, :mod:`humocap.posing`), fine-tune with the
+sliders, and the pose is recorded as the key of that frame (auto-key; or press "Set
+key").  Play back the interpolated motion over the video,
 undo/redo, jump between keys.  Everything is saved to the key-frame file on every change
 (atomically) and reopening the file restores the session where it was left.
 
 The hot path (DESIGN §5): slider change → one joint's quaternion → forward kinematics →
 move the segment actors → off-screen render → composite on the cached video frame →
-JPEG → ``ipywidgets.Image``.  All VTK work runs on one render thread
+JPEG → the frame canvas (:mod:`humocap.widgets.canvas`), which draws the handles where
+the same pose projects.  A handle drag: the browser moves it at once, the kernel fits
+the pose (one move at a time, the latest wins) and renders as for a slider.  All VTK work runs on one render thread
 (:class:`humocap._worker.RenderWorker`): JupyterLab 4.6 with ipykernel 7 delivers widget
 callbacks on other threads, and a render from a thread that does not own the GL context
 silently returns the previous image.  Renders are coalesced: while one is in flight,
 newer slider values replace older ones, so the view never lags behind a drag.
 
 Slider values are the source of truth for the joint being edited; they are set from the
-pose only when the frame, the keys (undo, delete, copy) or the joint change.  Angles are
+pose only when the frame, the keys (undo, delete, copy, a drag's release) or the joint change.  Angles are
 in degrees on the sliders, in each joint's own intrinsic Euler order.
 
 The browser's slider (noUiSlider in ipywidgets 8) snaps every value the kernel sets onto
@@ -27,21 +30,15 @@ Without this, merely looking at an interpolated frame would record a key there.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import threading
 import time
-import warnings
+import weakref
 from collections.abc import Callable
 from html import escape
 from pathlib import Path
 
 import numpy as np
-
-try:
-    import ipywidgets as W
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError("humocap.widgets needs ipywidgets: pip install 'humocap[notebook]'") from exc
 
 from .._worker import RenderWorker
 from ..camera import Camera
@@ -50,41 +47,28 @@ from ..interpolation import METHODS
 from ..io.files import FileStamp
 from ..io.keyframes import load_stamped
 from ..motion import KeyframeSet
-from ..overlay import draw_pose, encode_jpeg, export_overlay
+from ..overlay import draw_pose, encode_jpeg
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
+from .handles import Handles
+from .layout import JOINT_GROUPS, EditorLayout
+from .output import EditorOutput
+from .suggest import KeySuggestions
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
 
-#: Slider groups of the built-in humanoid, by body part.
-JOINT_GROUPS = {
-    "Body": ["HumanoidRoot"],
-    "Torso & head": ["sacroiliac", "vl5", "skullbase"],
-    "Left arm": ["l_shoulder", "l_elbow", "l_wrist"],
-    "Right arm": ["r_shoulder", "r_elbow", "r_wrist"],
-    "Left leg": ["l_hip", "l_knee", "l_ankle"],
-    "Right leg": ["r_hip", "r_knee", "r_ankle"],
-}
+#: What a closed editor says over its frame.
+CLOSED_NOTICE = "closed: run the cell again"
+#: ... and one that a newer editor on the same key file replaced.
+REPLACED_NOTICE = "closed: a newer editor opened this key file (run this cell again to edit here)"
 
-VIEWS = ("mesh", "skeleton", "video")
+# The open editor of each key file (by resolved path): a new editor on the file closes it.
+_OPEN_EDITORS: dict[str, weakref.ref] = {}
+_OPEN_LOCK = threading.Lock()
 
 
-def _groups(skeleton: Skeleton) -> dict[str, list[str]]:
-    names = set(skeleton.joint_names)
-    out = {g: [j for j in js if j in names] for g, js in JOINT_GROUPS.items()}
-    out = {g: js for g, js in out.items() if js}
-    rest = [j for j in skeleton.joint_names if not any(j in js for js in out.values())]
-    if rest:
-        out["Other joints"] = rest
-    return out
-
-
-class _Stopped(Exception):
-    """Raised in a background key-frame search to end it (the editor is closing)."""
-
-
-class PoseEditor:
+class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
     """Pose the humanoid over a video; keys are autosaved to ``keys_path``.
 
     Parameters
@@ -111,8 +95,11 @@ class PoseEditor:
         ``"l_elbow.x"`` … per joint and Euler axis (degrees), ``"HumanoidRoot.tx"`` …
         for the whole body's position (metres).
     buttons : dict[str, ipywidgets.Button]
-        ``set_key``, ``delete_key``, ``copy_previous``, ``reset_joint``, ``undo``,
-        ``redo``, ``previous_key``, ``next_key``, ``find_keys``.
+        ``set_key``, ``delete_key``, ``copy_previous``, ``reset_joint`` (the joint last
+        touched: slider, handle or the joint list), ``undo``, ``redo``, ``previous_key``,
+        ``next_key``, ``find_keys``, ``flip`` (the limb picked beside it), ``clear_targets``.
+    group_boxes : dict[str, ipywidgets.Accordion]
+        The slider groups by title, each opening on its own.
     jump : ipywidgets.Select
         Frames worth a look; picking one goes there: the key-frame warnings (a turn over
         180° between keys lists the frame for the extra key) and, after "Suggest key
@@ -121,19 +108,32 @@ class PoseEditor:
         The candidates found in the video, once :meth:`find_video_keys` has run; kept in
         the key file (the editor's state) and listed again when it is reopened on the
         same video.
-    image : ipywidgets.Image
-        The composited view (JPEG).
+    image : humocap.widgets.canvas.FrameCanvas
+        The composited view (JPEG, ``image.value``) with a handle per joint and site:
+        drag one and the model follows through the fit (:meth:`PoseSession.drag
+        <humocap.session.PoseSession.drag>`); on release that point's target is set on
+        the key.  Right-click a handle to pin, unpin or clear its target; with the frame
+        focused, keys step frames and keys, set keys, undo, redo and play (the ``?``
+        under the frame lists them).
+    closed : bool
+        After :meth:`close` (or a newer editor on the same key file): greyed out, input
+        ignored.
     """
 
     def __init__(self, video: str | os.PathLike | VideoSource, keys_path: str | os.PathLike,
                  skeleton: Skeleton | None = None, *, camera: Camera | None = None,
                  max_width: int = 1280, auto_key: bool = True, jpeg_quality: int = 85):
+        self.keys_path = Path(keys_path)
+        self._closed = False
+        self._ready = False
+        # an editor still open on this key file (a notebook cell run again) saves and closes
+        # first: this one then reads what it saved, and the old one says it is closed
+        self._take_over_key_file()
         # a small exact-frame cache: scrubbing is served by the proxy (memory budget)
         self.video = video if isinstance(video, VideoSource) else VideoSource(video, cache_mb=32,
                                                                                proxy_quality=80)
         # a fast intra-frame copy for scrubbing long-GOP video, built in the background
         self.video.start_proxy(on_progress=self._on_proxy_progress)
-        self.keys_path = Path(keys_path)
         self.notice = ""
         self._camera_memo = None
         keys, stamp = self._open_keys(skeleton, camera)
@@ -162,6 +162,7 @@ class PoseEditor:
         self._jump_lock = threading.RLock()
         self._view_lock = threading.Lock()
         self._restore_suggestions(state.get("suggested"))
+        self._handles = Handles(self)
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
         from ..render import HumanoidScene  # PyVista: loaded with the first editor
@@ -172,6 +173,20 @@ class PoseEditor:
         self._ready = True
 
     # ------------------------------------------------------------------ set-up
+    def _take_over_key_file(self) -> None:
+        key = os.path.realpath(self.keys_path)
+        with _OPEN_LOCK:
+            ref = _OPEN_EDITORS.get(key)
+            old = ref() if ref is not None else None
+            _OPEN_EDITORS[key] = weakref.ref(self)
+        if old is not None and old is not self and not old.closed:
+            old.close(notice=REPLACED_NOTICE)
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` ran (the editor then ignores input and says so)."""
+        return self._closed
+
     def _open_keys(self, skeleton: Skeleton | None, camera: Camera | None) -> tuple[KeyframeSet, FileStamp | None]:
         ref = {"path": str(self.video.path), "fingerprint": self.video.fingerprint}
         if self.keys_path.exists():
@@ -222,129 +237,6 @@ class PoseEditor:
             self._camera_memo = (key, (full, full.scaled(*self._display_size)))
         return self._camera_memo[1]
 
-    def _build_widgets(self, state: dict) -> None:
-        sk = self.skeleton
-        n = len(self.video)
-        wide = W.Layout(width="100%")
-        self.image = W.Image(format="jpeg", layout=W.Layout(width=f"{self._display_size[0]}px",
-                                                            max_width="100%"))
-        self.frame_slider = W.IntSlider(0, 0, n - 1, description="frame", continuous_update=True,
-                                        layout=W.Layout(width="60%"))
-        self.play = W.Play(value=0, min=0, max=n - 1, interval=max(10, int(1000 / self.video.fps)),
-                           description="play")
-        W.jslink((self.play, "value"), (self.frame_slider, "value"))
-        self.frame_label = W.HTML()
-        self.status = W.HTML(layout=wide)
-
-        def button(name, label, icon, tip, handler):
-            b = W.Button(description=label, icon=icon, tooltip=tip, layout=W.Layout(width="auto"))
-            b.on_click(lambda _b: self._run(handler))
-            self.buttons[name] = b
-            return b
-
-        self.buttons: dict[str, W.Button] = {}
-        nav = W.HBox([self.play,
-                      button("previous_key", "", "step-backward", "previous key", self._previous_key),
-                      self.frame_slider,
-                      button("next_key", "", "step-forward", "next key", self._next_key),
-                      self.frame_label])
-        keys_row = W.HBox([
-            button("set_key", "Set key", "key", "record the pose as this frame's key", self.session.set_key),
-            button("delete_key", "Delete key", "trash", "delete this frame's key", self.session.delete_key),
-            button("copy_previous", "Copy previous key", "copy", "copy the previous key here",
-                   self.session.copy_previous_key),
-            button("reset_joint", "Reset joint", "undo", "the selected joint back to rest",
-                   lambda: self.session.reset_joint(self.joint_picker.value)),
-            button("undo", "Undo", "rotate-left", "undo", self.session.undo),
-            button("redo", "Redo", "rotate-right", "redo", self.session.redo),
-        ])
-        method = state.get("method", "slerp")
-        self.method_picker = W.Dropdown(options=list(METHODS), value=method if method in METHODS else "slerp",
-                                        description="between keys")
-        view = state.get("view", "mesh")
-        self.view_picker = W.ToggleButtons(options=list(VIEWS), value=view if view in VIEWS else "mesh",
-                                           description="view")
-        self.opacity = W.FloatSlider(float(state.get("opacity", 0.8)), min=0.0, max=1.0, step=0.05,
-                                     description="model opacity")
-        cam = self.camera
-        self.focal = W.FloatSlider(cam.focal, min=cam.focal * 0.25, max=cam.focal * 4, step=cam.focal / 200,
-                                   description="focal (px)", readout_format=".0f")
-        self.auto_key = W.Checkbox(self.session.auto_key, description="auto key", indent=False)
-        self.jump = W.Select(options=[], value=None, rows=5, description="go to",
-                             layout=W.Layout(width="100%", display="none"))
-        self.find_progress = W.IntProgress(value=0, min=0, max=1, description="reading video",
-                                           style={"description_width": "initial"},
-                                           layout=W.Layout(display="none"))
-        find_keys = button("find_keys", "Suggest key frames", "search",
-                           "find where the motion starts or stops and where the camera moves "
-                           "(optical flow over the whole video, in the background)",
-                           self.find_video_keys)
-
-        groups = _groups(sk)
-        self.sliders: dict[str, W.FloatSlider] = {}
-        boxes = []
-        for joints in groups.values():
-            rows = []
-            for name in joints:
-                j = sk.index(name)
-                order = sk.euler_orders[j]
-                row = []
-                if j == 0:
-                    for axis, v in zip("xyz", sk.offsets[0]):
-                        s = W.FloatSlider(float(v), min=float(v) - 5, max=float(v) + 5, step=0.005,
-                                          description=f"body {axis} (m)", readout_format=".3f",
-                                          continuous_update=True)
-                        s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
-                                  "value")
-                        self.sliders[f"{name}.t{axis}"] = s
-                        row.append(s)
-                for k, axis in enumerate(order.lower()):
-                    lo, hi = np.degrees(sk.limits[j, k])
-                    lo = max(lo, -360.0) if np.isfinite(lo) else -360.0
-                    hi = min(hi, 360.0) if np.isfinite(hi) else 360.0
-                    s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
-                                      readout_format=".1f", continuous_update=True,
-                                      style={"description_width": "110px"})
-                    s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
-                              "value")
-                    self.sliders[f"{name}.{axis}"] = s
-                    row.append(s)
-                rows.append(W.HBox(row) if j else W.VBox([W.HBox(row[:3]), W.HBox(row[3:])]))
-            boxes.append(W.VBox(rows))
-        self.groups = W.Accordion(children=boxes, titles=tuple(groups), selected_index=0)
-        joint = state.get("joint", "HumanoidRoot")
-        self.joint_picker = W.Dropdown(options=list(sk.joint_names),
-                                       value=joint if joint in sk.joint_names else sk.joint_names[0],
-                                       description="joint")
-        self._group_of = {j: i for i, js in enumerate(groups.values()) for j in js}
-        self.groups.selected_index = self._group_of.get(self.joint_picker.value, 0)
-        self._shown = {key: sl.value for key, sl in self.sliders.items()}   # what the kernel last set
-
-        self.frame_slider.observe(lambda ch: self._on_frame(ch["new"]), "value")
-        self.play.observe(lambda ch: self._on_playing(ch["new"]), "playing")
-        self.method_picker.observe(lambda ch: self._on_method(ch["new"]), "value")
-        self.view_picker.observe(lambda ch: self._on_view(), "value")
-        self.opacity.observe(lambda ch: self._on_view(), "value")
-        self.focal.observe(lambda ch: self._on_focal(ch["new"]), "value")
-        self.auto_key.observe(lambda ch: setattr(self.session, "auto_key", bool(ch["new"])), "value")
-        self.joint_picker.observe(lambda ch: self._on_joint_picked(ch["new"]), "value")
-        self.jump.observe(lambda ch: self._on_jump(ch["new"]), "value")
-
-        # shown only when another editor changed the key file (session.conflict): the ways out
-        self.conflict_row = W.HBox([
-            button("reload", "Reload theirs", "download", "take the keys in the file (undo brings yours back)",
-                   self.session.reload),
-            button("merge", "Merge (keep mine)", "code-branch",
-                   "keys from both; on a frame both changed, yours", lambda: self._merge()),
-            button("save_as", "Save mine as a copy", "save", "write your keys to NAME.mine.humocap.json and "
-                   "go on there", lambda: self._save_mine_as()),
-        ], layout=W.Layout(display="none"))
-        options = W.HBox([self.method_picker, self.view_picker])
-        look = W.HBox([self.opacity, self.focal, self.auto_key])
-        self.widget = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row, self.jump,
-                              W.HBox([find_keys, self.find_progress]), options, look,
-                              self.joint_picker, self.groups])
-
     def _merge(self) -> None:
         result = self.session.merge("mine")
         self.notice = (f"merged: {len(result.conflicts)} frames had both sides' poses, yours kept "
@@ -359,8 +251,50 @@ class PoseEditor:
             target = self.keys_path.with_name(f"{stem}.mine-{n}.humocap.json")
             n += 1
         self.session.save_as(target)
+        self._forget_key_file()
         self.keys_path = self.session.path
+        self._take_over_key_file()
         self.notice = f"your keys are in {target.name}; the other editor's stay in the original file"
+
+    # ------------------------------------------------------------------ the handles
+    def _on_drag(self, point: str, u: float, v: float, final: bool) -> None:
+        """A handle dragged to display pixels ``(u, v)``; the model follows through the fit."""
+        if self._closed:
+            return
+        self._clear_notice()
+        self._touch(self._handles.joint_of(point))
+        try:
+            self._handles.drag(point, u, v, final)
+        except HumocapError as exc:
+            self.notice = str(exc)
+            if final:                             # let go there: the drag is abandoned
+                self.session.cancel_drag()
+                self.notice += "; the drag is undone"
+                self._after_keys_changed()
+            else:
+                self._update_status()
+            return
+        if final:
+            self._after_keys_changed()            # the sliders follow once, on release
+        else:
+            self._refresh(status=False)
+
+    def _on_click(self, u: float, v: float) -> None:
+        if not self._closed:
+            self._handles.click(u, v)
+
+    def _on_action(self, action: str, point: str) -> None:
+        if self._closed:
+            return
+        if point:
+            self._touch(self._handles.joint_of(point))
+        self._run(lambda: self._handles.act(action, point))
+
+    def _on_selected(self, point: str) -> None:
+        if self._closed or not point:
+            return
+        self._touch(self._handles.joint_of(point))
+        self._handles.select(point)
 
     def _ipython_display_(self) -> None:
         from IPython.display import display
@@ -368,14 +302,52 @@ class PoseEditor:
 
     # ------------------------------------------------------------------ events
     def _run(self, action: Callable[[], object]) -> None:
-        """Run a button's action; a refused action is shown in the status line, not raised."""
+        """Run a button's action; a refused action is shown in the status line, not raised.
+        The previous notice goes (the action may leave a new one).  A closed editor ignores it."""
+        if self._closed:
+            return
+        self.notice = ""
         try:
             action()
         except HumocapError as exc:
             self.notice = str(exc)
-        else:
-            self.notice = ""
         self._after_keys_changed()
+
+    def _clear_notice(self) -> None:
+        """A notice lasts until the next action (not on the editor's own first showing)."""
+        if self.notice and self._ready:
+            self.notice = ""
+            self._update_status()
+
+    def _touch(self, joint: str) -> None:
+        """The joint the user last touched (slider, handle or joint list): what Reset joint resets."""
+        self._touched = joint
+        self.buttons["reset_joint"].tooltip = f"{joint} back to rest (the joint last touched)"
+
+    def _reset_joint(self) -> None:
+        joint = self._touched
+        self.session.reset_joint(joint)
+        self.notice = f"reset {joint} to rest (the joint last touched)"
+
+    def _on_command(self, command: str) -> None:
+        """A keyboard shortcut pressed on the frame (:data:`humocap.widgets.canvas.SHORTCUTS`)."""
+        if self._closed:
+            return
+        last = len(self.video) - 1
+        if command == "next_frame":
+            self._clear_notice()
+            self.go_to(min(self.session.frame + 1, last))
+        elif command == "previous_frame":
+            self._clear_notice()
+            self.go_to(max(self.session.frame - 1, 0))
+        elif command == "play":
+            self.play.playing = not self.play.playing
+        elif command in ("pin", "unpin", "clear_target", "flip"):
+            self._on_action(command, self.image.selected)
+        else:
+            self._run({"next_key": self._next_key, "previous_key": self._previous_key,
+                       "set_key": self.session.set_key, "undo": self.session.undo,
+                       "redo": self.session.redo}[command])
 
     def _previous_key(self) -> None:
         f = self.session.previous_key()
@@ -389,149 +361,20 @@ class PoseEditor:
             raise HumocapError("no key after this frame")
         self.frame_slider.value = f
 
-    def _on_jump(self, value: tuple[int, int] | None) -> None:
-        if getattr(self._local, "refilling", False) or value is None:
-            return
-        self.go_to(value[1])
-        with self._changing_jump():                     # clear it, so the entry can be picked again
-            self.jump.value = None
-
-    @contextlib.contextmanager
-    def _changing_jump(self):
-        """Change the "go to" list without that counting as a pick (per thread; status
-        updates come from several threads)."""
-        with self._jump_lock:
-            self._local.refilling = True
-            try:
-                yield
-            finally:
-                self._local.refilling = False
-
-    def find_video_keys(self, wait: bool = False, **thresholds) -> None:
-        """Find candidate key frames in the video (:func:`humocap.flow.find_video_keys`)
-        in a background thread, and list them under "go to" (:attr:`video_keys`).
-
-        Where the person starts or stops moving and where the camera starts or stops
-        moving, the method's key-frame rules.  Once there are keys, the person's motion
-        is measured around the posed model only (:meth:`subject_boxes`), so that other
-        people in the picture do not count.  `thresholds` go to
-        :func:`humocap.flow.suggest_video_keys` (checked here, at once).  ``wait=True``
-        returns when done and raises what went wrong; otherwise the status line says.
-        """
-        import inspect
-
-        from ..flow import find_video_keys, suggest_video_keys
-        if self._finder is not None and self._finder.is_alive():
-            raise HumocapError("already looking for key frames in the video")
-        try:
-            inspect.signature(suggest_video_keys).bind(None, **thresholds)
-        except TypeError as exc:
-            raise HumocapError(f"find_video_keys: {exc}") from None
-        subject = self.subject_boxes() if len(self.keys) else None
-        bar = self.find_progress
-        bar.value, bar.bar_style, bar.layout.display = 0, "", None
-        self.buttons["find_keys"].disabled = True
-        self._finder_error = None
-
-        def progress(done: int, total: int) -> None:
-            if self._closing.is_set():
-                raise _Stopped
-            bar.max, bar.value = max(total, 1), done
-
-        def run() -> None:
-            try:
-                found, _ = find_video_keys(self.video, progress=progress, subject=subject,
-                                           **thresholds)
-            except _Stopped:
-                return
-            except BaseException as exc:  # noqa: BLE001 - shown in the status line; raised by wait=True
-                self._finder_error = exc
-                self._finder_note = f"finding key frames failed: {exc}"
-            else:
-                self.video_keys = found
-                self._finder_note = f"{len(found)} suggested key frames: see “go to”"
-                bar.layout.display = "none"
-                self._remember_view()                   # saved with the session
-            self.buttons["find_keys"].disabled = False
-            self._update_status()
-
-        self._finder = threading.Thread(target=run, name="humocap-find-keys", daemon=True)
-        self._finder.start()
-        if wait:
-            self._finder.join()
-            if self._finder_error is not None:
-                raise self._finder_error
-
-    def _restore_suggestions(self, saved: object) -> None:
-        """The key-frame suggestions the session saved (:meth:`_remember_view`), if they
-        are of this video; a damaged entry is reported, not fatal (they can be found again)."""
-        if saved is None:
-            return
-        from ..flow import KeyCandidate
-        where = f"{self.keys_path}: editor.suggested"
-        if not (isinstance(saved, dict) and isinstance(saved.get("candidates"), list)):
-            self.notice += f" {where}: expected {{'fingerprint': ..., 'candidates': [...]}}; ignored."
-            return
-        if saved.get("fingerprint") != self.video.fingerprint:
-            return                                        # of another video
-        found = []
-        for i, entry in enumerate(saved["candidates"]):
-            try:
-                found.append(KeyCandidate.from_json(entry, len(self.video)))
-            except ValueError as exc:
-                self.notice += (f" {where}.candidates[{i}]: {exc}; the suggestions are ignored "
-                                "(“Suggest key frames” finds them again).")
-                return
-        self.video_keys = found
-
-    def subject_boxes(self, margin: float = 0.15) -> np.ndarray:
-        """Where the posed model is on every frame: ``(n_frames, 4)`` boxes ``x0, y0, x1,
-        y1`` in video pixels, around the interpolated motion's projected joints, grown by
-        `margin` times the box's height on each side (joints are centres; limbs and
-        clothes are wider).  Needs at least one key; between and beyond keys the box
-        follows the interpolation, so it is only as good as the keys are spread.  A row
-        is NaN where the model does not project to a box (behind the camera)."""
-        motion = self.session.motion()
-        uv = self.camera.project(motion.joint_positions())              # (F, J, 2)
-        with warnings.catch_warnings():                 # a model wholly behind the camera
-            warnings.simplefilter("ignore", RuntimeWarning)
-            lo, hi = np.nanmin(uv, axis=1), np.nanmax(uv, axis=1)
-        grow = margin * (hi[:, 1:] - lo[:, 1:])
-        boxes = np.hstack([lo - grow, hi + grow])
-        boxes[~np.all(hi > lo, axis=1)] = np.nan        # no joint, or a single one, in view
-        return boxes
-
-    def _update_jump(self, warnings: list) -> None:
-        """The "go to" list: the keys' warnings, then the video's candidate key frames.
-        Each entry's value is ``(position, frame)``."""
-        with self._jump_lock:
-            fps = self.video.fps
-            entries = []
-            for w in warnings:
-                frame = w.suggested_frame if w.suggested_frame is not None else w.frame
-                if 0 <= frame < len(self.video):
-                    entries.append((frame, f"⚠ {frame:>5} · {w.kind.replace('_', ' ')}"
-                                           + (f" · {w.joint}" if w.joint else "")))
-            keys = set(self.keys.frames)
-            for c in self.video_keys or []:
-                done = " · keyed" if c.frame in keys else ""
-                label = f"◆ {c.frame:>5} · {c.frame / fps:6.2f} s · {c.kind.replace('_', ' ')}{done}"
-                entries.append((c.frame, label))
-            options = [(label, (n, frame)) for n, (frame, label) in enumerate(entries)]
-            if options != [tuple(o) for o in self.jump.options]:
-                with self._changing_jump():             # new options move the selection: no jump
-                    self.jump.options = options
-                    self.jump.value = None
-            self.jump.layout.display = None if entries else "none"
-
     def go_to(self, frame: int) -> None:
-        """Show ``frame`` (its key's pose, or the interpolated pose)."""
+        """Show ``frame`` (its key's pose, or the interpolated pose); a closed editor stays
+        where it is."""
+        if self._closed:
+            return
         if self.frame_slider.value != frame:
             self.frame_slider.value = frame      # → _on_frame
         else:
             self._on_frame(frame)
 
     def _on_frame(self, frame: int) -> None:
+        if self._closed:
+            return
+        self._clear_notice()
         self.session.go_to(int(frame))
         self._sync_sliders()
         self._remember_view()
@@ -543,6 +386,8 @@ class PoseEditor:
             self._remember_view()
 
     def _on_method(self, method: str) -> None:
+        if self._closed:
+            return
         self.session.method = method
         self.session.go_to(self.session.frame)
         self._sync_sliders()
@@ -550,17 +395,24 @@ class PoseEditor:
         self._refresh()
 
     def _on_view(self) -> None:
+        if self._closed:
+            return
         self._remember_view()
         self._request_render()
 
     def _on_focal(self, focal: float) -> None:
-        if self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # a browser echo
+        if self._closed or self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # an echo
             return
+        self._clear_notice()
         self.session.set_camera(self.camera.with_focal(float(focal)).to_dict())   # undoable, saved
         self._request_render()
 
     def _on_joint_picked(self, name: str) -> None:
-        self.groups.selected_index = self._group_of.get(name, 0)
+        if self._closed:
+            return
+        self._clear_notice()
+        self._open_group(self._group_of.get(name))
+        self._touch(name)
         self._remember_view()
 
     def _is_echo(self, key: str, value: float) -> bool:
@@ -571,17 +423,21 @@ class PoseEditor:
         return False
 
     def _on_joint_slider(self, j: int, key: str, value: float) -> None:
-        if self._syncing or self._is_echo(key, value):
+        if self._closed or self._syncing or self._is_echo(key, value):
             return
         name = self.skeleton.joint_names[j]
+        self._clear_notice()
+        self._touch(name)
         order = self.skeleton.euler_orders[j].lower()
         self.session.set_joint(j, [self.sliders[f"{name}.{a}"].value for a in order], degrees=True)
         self._refresh(status=False)
 
     def _on_root_slider(self, key: str, value: float) -> None:
-        if self._syncing or self._is_echo(key, value):
+        if self._closed or self._syncing or self._is_echo(key, value):
             return
         name = self.skeleton.joint_names[0]
+        self._clear_notice()
+        self._touch(name)
         self.session.set_root_position([self.sliders[f"{name}.t{a}"].value for a in "xyz"])
         self._refresh(status=False)
 
@@ -650,10 +506,15 @@ class PoseEditor:
             self._update_status()
 
     def _update_status(self) -> None:
+        if self._closed:                          # it says so, and stays so
+            return
         self._update_frame_label()
         s = self.session
         self._status_version = s.version
         parts = [f"{len(s.keys)} key" + ("" if len(s.keys) == 1 else "s")]
+        fitted = self._handles.status()
+        if fitted:
+            parts.append(fitted)
         done, total = self.video.proxy_progress
         if done < total:
             parts.append(f"preparing fast scrubbing {100 * done // max(total, 1)}%")
@@ -682,13 +543,16 @@ class PoseEditor:
 
     def _request_render(self) -> None:
         """Queue a render of the current state; a newer request replaces a queued one."""
+        if self._closed or not hasattr(self, "_worker"):
+            return
         s = self.session
         pose, frame = s.pose, s.frame
         view, opacity = self.view_picker.value, float(self.opacity.value)
         camera = self.display_camera
-        self._worker.submit(lambda scene: self._render_job(scene, frame, pose, view, opacity, camera))
+        seq = self.image.drag_seq                # the handle moves this image answers
+        self._worker.submit(lambda scene: self._render_job(scene, frame, pose, view, opacity, camera, seq))
 
-    def _render_job(self, scene, frame, pose, view, opacity, camera) -> None:
+    def _render_job(self, scene, frame, pose, view, opacity, camera, seq=-1) -> None:
         try:
             data = self.render_frame(scene, frame, pose, view, opacity, camera)
         except BaseException as exc:  # shown in the status line; the render thread lives on
@@ -696,6 +560,11 @@ class PoseEditor:
             return
         self._render_error = None
         self.image.value = data
+        try:                                     # the handles where this image has the joints
+            self._handles.show(pose, camera, seq)
+        except HumocapError as exc:
+            self._render_error = exc
+        self._follow_in_3d(pose)
         self._renders += 1
         if self._status_version != self.session.version:   # off the hot path: after the image
             self._update_status()
@@ -735,86 +604,53 @@ class PoseEditor:
         self._frame_memo = (key, image)
         return image
 
-    # ------------------------------------------------------------------ output
-    def export_video(self, path: str | os.PathLike, *, view: str = "mesh", method: str | None = None,
-                     opacity: float | None = None, full_size: bool = True, progress: bool = True,
-                     codec: str | None = None) -> Path:
-        """Write the interpolated motion over the video as a new video (mp4 or avi):
-        :func:`humocap.overlay.export_overlay` of the editor's video, motion and camera.
-
-        Parameters
-        ----------
-        view : {"mesh", "skeleton"}
-            The shaded model or the fast stick figure.
-        method : str, optional
-            Interpolation between keys (default: the editor's).
-        opacity : float, optional
-            Of the mesh (default: the editor's "model opacity").
-        full_size : bool
-            At the video's own size (default) or at the editor's display size.
-        progress : bool
-            Show a progress bar in the notebook (once the export has started).
-        codec : {"mpeg4", "h264", "mjpeg"}, optional
-            See :func:`humocap.video.write_video`; ``"h264"`` plays in the browser (even
-            frame sizes only).
-        """
-        camera = self.camera if full_size else self.display_camera
-        bar = None
-
-        def report(done: int, total: int) -> None:
-            nonlocal bar
-            if bar is None:                   # on the first report: after every check
-                bar = self._progress_bar(total, f"export {Path(path).name}")
-            bar.value = done
-
-        motion = self.session.motion(method)
-        if len(motion) != len(self.video):    # keys past a shorter video's end: one pose a frame
-            motion = self.keys.interpolate(method or self.session.method, frames=np.arange(len(self.video)))
-        def export(scene=None):
-            return export_overlay(self.video, motion, camera, path, view=view,
-                                  opacity=self.opacity.value if opacity is None else opacity, codec=codec,
-                                  progress=report if progress else None, scene=scene)
-        # the mesh view draws with the editor's own scene, on its render thread (no second scene
-        # to build); the stick figure needs none
-        out = self._worker.run(export) if view == "mesh" else export()
-        if bar is not None:
-            bar.bar_style = "success"
-        return out
-
-    @staticmethod
-    def _progress_bar(total: int, label: str):
-        bar = W.IntProgress(value=0, min=0, max=total, description=label,
-                            style={"description_width": "initial"})
-        try:
-            from IPython import get_ipython
-            from IPython.display import display
-            if get_ipython() is not None:
-                display(bar)
-        except ImportError:  # pragma: no cover - IPython comes with ipywidgets
-            pass
-        return bar
-
-    def view_3d(self):
-        """A 3D view of the current pose (PyVista, trame backend) to orbit and check depth."""
-        from ..view3d import interactive_view  # trame, anywidget: loaded on first use
-        pose = self.session.pose
-        _, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
-        return interactive_view(self.skeleton, tf, camera=self.camera)
-
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
         """Wait until a key-frame search (:meth:`find_video_keys`) has finished, queued
-        renders are shown and every change is saved (each at most `timeout` seconds)."""
+        renders are shown and every change is saved (each at most `timeout` seconds).
+        A closed editor has nothing to wait for."""
         if self._finder is not None:                    # suggesting key frames
             self._finder.join(timeout)
+        if self._closed:
+            return
         self._worker.run(lambda scene: None)
         self.session.flush(timeout)
 
-    def close(self) -> None:
+    def close(self, *, notice: str = CLOSED_NOTICE) -> None:
         """Save, stop a key-frame search and the render thread (the video stays open: it
-        may be shared)."""
+        may be shared).  The editor on screen greys out, shows `notice` and ignores input
+        from then on.  Closing again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
         self._closing.set()
-        if self._finder is not None:
-            self._finder.join(5.0)                      # it stops at its next progress step
-        self.session.close()
-        self._worker.close()
+        try:
+            if self._finder is not None:
+                self._finder.join(5.0)                  # it stops at its next progress step
+            self.session.close()
+        finally:
+            self._worker.close()
+            self._show_closed(notice)
+            self._forget_key_file()
+
+    def _forget_key_file(self) -> None:
+        with _OPEN_LOCK:
+            key = os.path.realpath(self.keys_path)
+            ref = _OPEN_EDITORS.get(key)
+            if ref is not None and ref() is self:
+                del _OPEN_EDITORS[key]
+
+    def _show_closed(self, notice: str) -> None:
+        """Grey the widgets out (disabled) and say why, over the frame and in the status line."""
+        if not hasattr(self, "widget"):
+            return
+        self.image.close_view(notice)
+        stack = [self.widget]
+        while stack:
+            w = stack.pop()
+            stack.extend(getattr(w, "children", ()))
+            if hasattr(w, "disabled") and w is not self.image:
+                w.disabled = True
+        self.play.playing = False
+        self.status.value = f"<b style='color:#b00'>{escape(notice)}</b>"
+        self.conflict_row.layout.display = "none"
