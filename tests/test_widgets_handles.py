@@ -202,10 +202,11 @@ def test_keyboard_shortcuts_move_frames_and_keys_and_play(editor):
     assert "no key after this frame" in editor.status.value
     b.send(type="key", command="previous_frame")                        # the next action clears it
     assert "no key after" not in editor.status.value
-    b.send(type="key", command="play")
-    assert editor.play.playing
-    b.send(type="key", command="play")
-    assert not editor.play.playing
+    b.send(type="key", command="play")                                  # the real-time replay
+    editor.wait()
+    assert editor.replaying and editor.player.playing and editor.image.layout.display == "none"
+    b.send(type="key", command="play")                                  # pauses: the frame is back
+    assert not editor.player.playing and not editor.replaying and editor.image.layout.display == ""
 
 
 def test_a_click_on_the_image_is_kept_in_video_pixels(editor):

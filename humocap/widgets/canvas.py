@@ -65,7 +65,7 @@ SHORTCUTS = (
     ("ctrl+z", "undo", "Ctrl+Z", "undo"),
     ("ctrl+shift+z", "redo", "Ctrl+Shift+Z", "redo"),
     ("ctrl+y", "redo", "Ctrl+Y", "redo"),
-    (" ", "play", "Space", "play / pause"),
+    (" ", "play", "Space", "replay in real time (the player's own controls pause it)"),
     ("p", "pin", "P", "pin the selected handle's target"),
     ("u", "unpin", "U", "unpin it"),
     ("Delete", "clear_target", "Del", "clear its target"),

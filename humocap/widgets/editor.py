@@ -3,7 +3,11 @@
 Select a frame, drag the joints' handles on the frame to where the person's joints are
 (the model follows through the 2D fit, :mod:`humocap.posing`), fine-tune with the
 sliders, and the pose is recorded as the key of that frame (auto-key; or press "Set
-key").  Play back the interpolated motion over the video,
+key").  Set the camera and the subject's size in "Camera & subject"
+(:mod:`humocap.widgets.stage`; with Place on, a click on the image moves the model there).
+Replay the interpolated motion over the video in real time ("Replay" or Space: an H.264
+preview played by the browser, :mod:`humocap.widgets.replay`; the "play" control beside it
+still steps through frames in the kernel, a few images a second, as a fallback),
 undo/redo, jump between keys.  Everything is saved to the key-frame file on every change
 (atomically) and reopening the file restores the session where it was left.
 
@@ -54,6 +58,8 @@ from ..video import VideoSource, resize
 from .handles import Handles
 from .layout import JOINT_GROUPS, EditorLayout
 from .output import EditorOutput
+from .replay import EditorReplay
+from .stage import EditorStage, LiveScene
 from .suggest import KeySuggestions
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
@@ -68,7 +74,7 @@ _OPEN_EDITORS: dict[str, weakref.ref] = {}
 _OPEN_LOCK = threading.Lock()
 
 
-class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
+class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, EditorOutput):
     """Pose the humanoid over a video; keys are autosaved to ``keys_path``.
 
     Parameters
@@ -142,7 +148,7 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         # read it is detected before this one's next save (session.conflict)
         self.session = PoseSession(keys, self.keys_path, method=state.get("method", "slerp")
                                    if state.get("method") in METHODS else "slerp", auto_key=auto_key,
-                                   stamp=stamp)
+                                   stamp=stamp, camera=Camera.default(*self.video.size))
         self._jpeg_quality = int(jpeg_quality)
         w, h = self.video.size
         s = min(1.0, max_width / w)
@@ -165,9 +171,9 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         self._handles = Handles(self)
         self._build_widgets(state)
         self.session.on_saved(self._update_status)      # "autosaved HH:MM:SS" as soon as it is true
-        from ..render import HumanoidScene  # PyVista: loaded with the first editor
         cam = self.display_camera
-        self._worker = RenderWorker(lambda: HumanoidScene(self.skeleton, cam))
+        # rebuilt on its thread when the model's size changes (the stage's subject controls)
+        self._worker = RenderWorker(lambda: LiveScene(self.skeleton, cam))
         start = state.get("frame", 0)
         self.go_to(start if isinstance(start, int) and 0 <= start < len(self.video) else 0)
         self._ready = True
@@ -280,7 +286,10 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
             self._refresh(status=False)
 
     def _on_click(self, u: float, v: float) -> None:
-        if not self._closed:
+        if self._closed:
+            return
+        self._clear_notice()
+        if not self._place_click(u, v):          # Place on: the model moves there
             self._handles.click(u, v)
 
     def _on_action(self, action: str, point: str) -> None:
@@ -340,8 +349,8 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         elif command == "previous_frame":
             self._clear_notice()
             self.go_to(max(self.session.frame - 1, 0))
-        elif command == "play":
-            self.play.playing = not self.play.playing
+        elif command == "play":                   # the real-time replay (the preview)
+            self._toggle_replay()
         elif command in ("pin", "unpin", "clear_target", "flip"):
             self._on_action(command, self.image.selected)
         else:
@@ -398,13 +407,6 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         if self._closed:
             return
         self._remember_view()
-        self._request_render()
-
-    def _on_focal(self, focal: float) -> None:
-        if self._closed or self._syncing or abs(focal - self.camera.focal) <= self.focal.step / 2:  # an echo
-            return
-        self._clear_notice()
-        self.session.set_camera(self.camera.with_focal(float(focal)).to_dict())   # undoable, saved
         self._request_render()
 
     def _on_joint_picked(self, name: str) -> None:
@@ -468,9 +470,7 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
                     grid = s.min + round((float(value) - s.min) / s.step) * s.step
                     self._shown[key] = float(np.clip(grid, s.min, s.max))
                     s.value = self._shown[key]
-            focal = self.camera.focal                     # the camera is undoable too
-            if abs(self.focal.value - focal) > self.focal.step / 2:
-                self.focal.value = float(np.clip(focal, self.focal.min, self.focal.max))
+            self.stage.sync()                             # the camera and size are undoable too
         finally:
             self._syncing = False
 
@@ -581,6 +581,8 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
         image = self._view_frame(frame, camera.size, bgr)
         if view == "video":
             return image
+        if view == "mesh":
+            scene = self._scene(scene, camera)
         pos, tf = forward_kinematics(self.skeleton, pose.root_position, pose.rotations)
         return self._draw(scene, image, pos, tf, view, opacity, camera, bgr=bgr)
 
@@ -606,11 +608,14 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
 
     # ------------------------------------------------------------------ scripting
     def wait(self, timeout: float = 30.0) -> None:
-        """Wait until a key-frame search (:meth:`find_video_keys`) has finished, queued
+        """Wait until a key-frame search (:meth:`find_video_keys`) and a replay's preview
+        (:meth:`replay`) have finished, queued
         renders are shown and every change is saved (each at most `timeout` seconds).
         A closed editor has nothing to wait for."""
         if self._finder is not None:                    # suggesting key frames
             self._finder.join(timeout)
+        if self._replay_thread is not None:             # building a replay's preview
+            self._replay_thread.join(timeout)
         if self._closed:
             return
         self._worker.run(lambda scene: None)
@@ -624,6 +629,7 @@ class PoseEditor(EditorLayout, KeySuggestions, EditorOutput):
             return
         self._closed = True
         self._closing.set()
+        self._stop_replay()
         try:
             if self._finder is not None:
                 self._finder.join(5.0)                  # it stops at its next progress step

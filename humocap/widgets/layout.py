@@ -79,7 +79,8 @@ class EditorLayout:
             return b
 
         self.buttons: dict[str, W.Button] = {}
-        nav = W.HBox([self.play,
+        replay = self._build_replay(button)      # the real-time replay; its player under the frame
+        nav = W.HBox([replay, self.play,
                       button("previous_key", "", "step-backward", "previous key (Shift+← on the frame)",
                              self._previous_key),
                       self.frame_slider,
@@ -103,9 +104,7 @@ class EditorLayout:
                                            description="view", style={"button_width": "86px"})
         self.opacity = W.FloatSlider(float(state.get("opacity", 0.8)), min=0.0, max=1.0, step=0.05,
                                      description="model opacity", style={"description_width": "initial"})
-        cam = self.camera
-        self.focal = W.FloatSlider(cam.focal, min=cam.focal * 0.25, max=cam.focal * 4, step=cam.focal / 200,
-                                   description="focal (px)", readout_format=".0f")
+        stage = self._build_stage()              # camera and subject; self.focal is its focal
         self.auto_key = W.Checkbox(self.session.auto_key, description="auto key", indent=False)
         self.jump = W.Select(options=[], value=None, rows=5, description="go to",
                              layout=W.Layout(width="100%", display="none"))
@@ -119,7 +118,10 @@ class EditorLayout:
         assist = self._handles.build_controls(button)
 
         groups = slider_groups(sk)
-        terms = axis_terms(sk)                    # what each slider does, in body terms (tooltips)
+        terms = axis_terms(sk)                    # what each slider does, in body terms
+        label = {key: (t.label if t is not None else key) for key, t in terms.items()}
+        # wide enough for the longest label (never cut): ~7 px a character at the widgets' font
+        style = {"description_width": f"{max(128, 7 * max(map(len, label.values()), default=0) + 12)}px"}
         self.sliders: dict[str, W.FloatSlider] = {}
         boxes = []
         slider_layout = W.Layout(width="100%")
@@ -131,10 +133,10 @@ class EditorLayout:
                 if j == 0:
                     for axis, v in zip("xyz", sk.offsets[0]):
                         s = W.FloatSlider(float(v), min=float(v) - 5, max=float(v) + 5, step=0.005,
-                                          description=f"body {axis} (m)", readout_format=".3f",
+                                          description=label.get(f"{name}.t{axis}", f"body {axis} (m)"),
+                                          readout_format=".3f",
                                           tooltip=_tip(terms.get(f"{name}.t{axis}")),
-                                          continuous_update=True, layout=slider_layout,
-                                          style={"description_width": "128px"})
+                                          continuous_update=True, layout=slider_layout, style=style)
                         s.observe(lambda ch, key=f"{name}.t{axis}": self._on_root_slider(key, ch["new"]),
                                   "value")
                         self.sliders[f"{name}.t{axis}"] = s
@@ -143,10 +145,11 @@ class EditorLayout:
                     lo, hi = np.degrees(sk.limits[j, k])
                     lo = max(lo, -360.0) if np.isfinite(lo) else -360.0
                     hi = min(hi, 360.0) if np.isfinite(hi) else 360.0
-                    s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5, description=f"{name} {axis}°",
+                    s = W.FloatSlider(0.0, min=lo, max=hi, step=0.5,
+                                      description=label.get(f"{name}.{axis}", f"{name} {axis}°"),
                                       tooltip=_tip(terms.get(f"{name}.{axis}")),
                                       readout_format=".1f", continuous_update=True, layout=slider_layout,
-                                      style={"description_width": "128px"})
+                                      style=style)
                     s.observe(lambda ch, j=j, key=f"{name}.{axis}": self._on_joint_slider(j, key, ch["new"]),
                               "value")
                     self.sliders[f"{name}.{axis}"] = s
@@ -171,7 +174,6 @@ class EditorLayout:
         self.method_picker.observe(lambda ch: self._on_method(ch["new"]), "value")
         self.view_picker.observe(lambda ch: self._on_view(), "value")
         self.opacity.observe(lambda ch: self._on_view(), "value")
-        self.focal.observe(lambda ch: self._on_focal(ch["new"]), "value")
         self.auto_key.observe(lambda ch: setattr(self.session, "auto_key", bool(ch["new"])), "value")
         self.joint_picker.observe(lambda ch: self._on_joint_picked(ch["new"]), "value")
         self.jump.observe(lambda ch: self._on_jump(ch["new"]), "value")
@@ -187,10 +189,10 @@ class EditorLayout:
         ], layout=W.Layout(display="none", flex_flow="row wrap"))
         # the frame and its controls on the left; the rest beside it, scrolling on its own, so
         # that the frame and the control being changed are on screen together (1366×768 too)
-        left = W.VBox([self.image, nav, keys_row, self.status, self.conflict_row],
+        left = W.VBox([self.image, self.replay_box, nav, keys_row, self.status, self.conflict_row],
                       layout=W.Layout(flex="1 1 400px", min_width="320px", max_width=f"{dw + 4}px"))
         right = W.VBox([assist, W.HBox([self.method_picker, self.auto_key]), self.view_picker,
-                        self.opacity, self.focal, self.joint_picker, self.groups,
+                        self.opacity, stage, self.joint_picker, self.groups,
                         W.HBox([find_keys, self.find_progress]), self.jump],
                        layout=W.Layout(flex="0 1 380px", min_width="300px", max_height="calc(100vh - 120px)",
                                        overflow="auto", padding="0 4px"))

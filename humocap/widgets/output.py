@@ -57,6 +57,8 @@ class EditorOutput:
         if len(motion) != len(self.video):    # keys past a shorter video's end: one pose a frame
             motion = self.keys.interpolate(method or self.session.method, frames=np.arange(len(self.video)))
         def export(scene=None):
+            if scene is not None:             # on the render thread: of the current skeleton
+                scene = self._scene(scene, camera)
             return export_overlay(self.video, motion, camera, path, view=view,
                                   opacity=self.opacity.value if opacity is None else opacity, codec=codec,
                                   progress=report if progress else None, scene=scene)

@@ -10,6 +10,11 @@ rebuilt only when what it shows changes (:func:`preview_key`).
 Conventions: frame ``n`` of the preview is frame ``n`` of the video (presentation time
 ``n / fps``, the video's own rate); the player reports the frame it stopped on from the
 presented frame's media time, ``round(mediaTime · fps)``.
+
+In the editor (:class:`EditorReplay`, a mixin of :class:`~humocap.widgets.PoseEditor`): the
+"Replay" button and the Space shortcut build the preview at the display size in the background
+(the mesh on the editor's render thread), the player takes the frame's place, and a pause
+brings the editor to the frame the player stopped on.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,10 +32,14 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the environment
     raise ImportError("humocap.widgets needs anywidget: pip install 'humocap[notebook]'") from exc
 
+import ipywidgets as W
+import numpy as np
+
 from ..camera import Camera
 from ..errors import HumocapError
+from ..overlay import export_overlay
 
-__all__ = ["ReplayPlayer", "build_preview", "even_camera", "preview_key"]
+__all__ = ["ReplayPlayer", "build_preview", "even_camera", "preview_key", "EditorReplay"]
 
 _REPLAY_ESM = r"""
 function render({ model, el }) {
@@ -142,3 +152,131 @@ def build_preview(export: Callable[[Path], object]) -> bytes:
         if not path.is_file() or os.path.getsize(path) == 0:
             raise HumocapError("build_preview: the export wrote no preview")
         return path.read_bytes()
+
+
+class EditorReplay:
+    """Real-time replay in :class:`~humocap.widgets.PoseEditor` (a mixin): "Replay" (or the
+    play shortcut on the frame) builds the preview of the current motion in the current view
+    at the display size, in the background, with its progress under the frame; then the
+    player takes the frame's place and plays from the current frame.  When it pauses, the
+    editor goes to the frame it stopped on and the frame comes back.  The preview is reused
+    while :meth:`_replay_key` is unchanged."""
+
+    def _build_replay(self, button) -> W.Widget:
+        """The Replay button (``button`` makes the editor's buttons); the player and the
+        progress bar go under the frame (:attr:`replay_box`)."""
+        self._preview: tuple[str, bytes] | None = None
+        self._replay_thread: threading.Thread | None = None
+        self.replay_error: BaseException | None = None
+        self.player = ReplayPlayer(fps=float(self.video.fps), n_frames=len(self.video),
+                                   layout=W.Layout(display="none", width=f"{self._display_size[0]}px",
+                                                   max_width="100%"))
+        self.player.observe(lambda ch: self._on_player(ch["new"]), "playing")
+        self.replay_progress = W.IntProgress(value=0, min=0, max=1, description="building replay",
+                                             style={"description_width": "initial"},
+                                             layout=W.Layout(display="none", width="100%"))
+        self.replay_box = W.VBox([self.replay_progress, self.player], layout=W.Layout(width="100%"))
+        return button("replay", "Replay", "play-circle",
+                      "play the motion over the video at the clip's frame rate, from this frame "
+                      "(Space on the frame); it is encoded once, then reused until something changes",
+                      self.replay)
+
+    def _replay_key(self) -> str:
+        return preview_key(self.session.version, self.session.method, self.view_picker.value,
+                           round(float(self.opacity.value), 3), repr(self.display_camera),
+                           self.skeleton.height, len(self.video))
+
+    @property
+    def replaying(self) -> bool:
+        """Whether the player is shown (playing, or about to)."""
+        return self.player.layout.display != "none"
+
+    def replay(self, wait: bool = False) -> None:
+        """Play the motion from the current frame (building its preview first, in the
+        background, unless the last one still shows what the editor shows); ``wait``: until
+        the preview is built (for scripts and tests)."""
+        if self._closed:
+            return
+        if self.view_picker.value not in ("mesh", "skeleton"):
+            raise HumocapError("replay: the video view shows no model; pick mesh or skeleton")
+        if len(self.keys) == 0:
+            raise HumocapError("replay: no key yet; pose a frame first")
+        key = self._replay_key()
+        if self._preview is not None and self._preview[0] == key:
+            self._show_player()
+            return
+        if self._replay_thread is None or not self._replay_thread.is_alive():
+            self.replay_error = None
+            self._replay_thread = threading.Thread(target=self._make_preview, args=(key,),
+                                                   name="humocap-replay", daemon=True)
+            self._replay_thread.start()
+        if wait:
+            self._replay_thread.join()
+            if self.replay_error is not None:
+                raise self.replay_error
+
+    def _toggle_replay(self) -> None:
+        if self.replaying:
+            self.player.playing = False
+        else:
+            self._run(self.replay)
+
+    def _make_preview(self, key: str) -> None:
+        bar = self.replay_progress
+        bar.value, bar.max, bar.bar_style = 0, max(1, len(self.video)), ""
+        bar.layout.display = ""
+
+        def progress(done: int, total: int) -> None:
+            if self._closing.is_set():
+                raise HumocapError("replay: the editor closed")
+            bar.max, bar.value = max(1, total), done
+
+        view, method = self.view_picker.value, self.session.method
+        camera = even_camera(self.display_camera)
+        opacity = float(self.opacity.value)
+
+        def export(scene=None):
+            motion = self.session.motion(method)
+            if len(motion) != len(self.video):   # keys past a shorter video's end
+                motion = self.keys.interpolate(method, frames=np.arange(len(self.video)))
+            if scene is not None:
+                scene = self._scene(scene, camera)
+            return build_preview(lambda p: export_overlay(self.video, motion, camera, p, view=view,
+                                                          opacity=opacity, codec="h264", progress=progress,
+                                                          scene=scene))
+        try:
+            # the mesh draws with the editor's own scene, on its render thread (as the export)
+            data = self._worker.run(export) if view == "mesh" else export()
+        except BaseException as exc:  # shown in the status line, not lost in a thread
+            self.replay_error = exc
+            bar.layout.display = "none"
+            if not self._closing.is_set():
+                self.notice = f"replay failed: {exc}"
+                self._update_status()
+            return
+        bar.layout.display = "none"
+        self._preview = (key, data)
+        if not self._closing.is_set():
+            self._show_player()
+
+    def _show_player(self) -> None:
+        p = self.player
+        data = self._preview[1]
+        if p.src is not data:
+            p.src = data
+        p.frame = int(self.session.frame)
+        self.image.layout.display = "none"
+        p.layout.display = ""
+        p.playing = True
+
+    def _on_player(self, playing: bool) -> None:
+        if playing or not self.replaying:
+            return
+        self.player.layout.display = "none"       # the frame comes back, where the player stopped
+        self.image.layout.display = ""
+        if not self._closed:
+            self.go_to(int(self.player.frame))
+
+    def _stop_replay(self) -> None:
+        if hasattr(self, "player"):
+            self.player.playing = False

@@ -18,6 +18,11 @@ One job: the editor's "stage" panel (issue 16, item 3), on a :class:`~humocap.se
 Units on the sliders: metres, degrees, pixels of the video's full size (the session's camera).
 The sliders show the session's state: :meth:`StagePanel.sync` after anything else changed it
 (undo, another frame); a value the browser echoes back within half a step is not an edit.
+
+In the editor (:class:`EditorStage`, a mixin of :class:`~humocap.widgets.PoseEditor`): the
+panel is the "Camera & subject" group of the control column, its focal is the editor's; a
+click on the image is offered to :meth:`StagePanel.click` first; a new size makes the render
+thread build its scene again (:class:`LiveScene`).
 """
 
 from __future__ import annotations
@@ -39,12 +44,12 @@ from ..session import PoseSession
 from ..sizing import segment_scales, size_controls, with_segment_scales
 from ..skeleton import forward_kinematics
 
-__all__ = ["StagePanel", "PLACE_MODES"]
+__all__ = ["StagePanel", "PLACE_MODES", "EditorStage", "LiveScene"]
 
 #: What a click on the frame does while placing: nothing, the pelvis there, the heels on the floor there.
 PLACE_MODES = ("off", "pelvis", "feet")
 _HEELS = ("l_calcaneus_posterior_pt", "r_calcaneus_posterior_pt")
-_WIDE = {"description_width": "150px"}
+_WIDE = {"description_width": "180px"}   # the longest label in full ("Camera · tilt down (°) +")
 
 
 class StagePanel:
@@ -205,3 +210,60 @@ class StagePanel:
         self.sync()
         self._on_change("pose")
         return True
+
+
+class LiveScene:
+    """The editor's render-thread scene, made again (on that thread) when the model's size
+    changes: a :class:`~humocap.render.HumanoidScene` is built with the skeleton's segment
+    lengths.  ``fit(skeleton, camera)`` returns a scene of that skeleton; other attributes
+    are the current scene's."""
+
+    def __init__(self, skeleton, camera):
+        from ..render import HumanoidScene  # PyVista: loaded with the first editor
+        self._make = HumanoidScene
+        self.scene = HumanoidScene(skeleton, camera)
+        self.builds = 1
+
+    def fit(self, skeleton, camera):
+        if self.scene.skeleton is not skeleton:
+            old, self.scene = self.scene, self._make(skeleton, camera)
+            self.builds += 1
+            old.close()
+        return self.scene
+
+    def __getattr__(self, name: str):
+        if name == "scene":                           # not built (yet): no recursion
+            raise AttributeError(name)
+        return getattr(self.scene, name)
+
+    def close(self) -> None:
+        self.scene.close()
+
+
+class EditorStage:
+    """The stage panel in :class:`~humocap.widgets.PoseEditor` (a mixin): its edits re-render
+    the frame, a size change rebuilds the render scene, a click on the image places the model."""
+
+    def _build_stage(self) -> W.Widget:
+        self.stage = StagePanel(self.session, self._on_stage)
+        self.focal = self.stage.sliders["focal"]         # zooms about the model, undoable
+        self.stage_box = W.Accordion([self.stage.widget], titles=("Camera & subject",), selected_index=None)
+        return self.stage_box
+
+    def _on_stage(self, what: str) -> None:
+        if self._closed:
+            return
+        self._clear_notice()
+        if what == "pose":                               # depth, Place: the body's position sliders
+            self._sync_sliders()
+        # "camera": display_camera follows keys.camera, and the render moves the scene to it;
+        # "skeleton": the render thread rebuilds its scene for the new size (LiveScene.fit)
+        self._refresh()
+
+    def _place_click(self, u: float, v: float) -> bool:
+        """A click on the image (display pixels): a placement if Place is on."""
+        return self.stage.click(self._handles.to_video(u, v))
+
+    def _scene(self, scene, camera):
+        """On the render thread: the scene of the current skeleton (``scene`` as the worker gave it)."""
+        return scene.fit(self.skeleton, camera) if isinstance(scene, LiveScene) else scene

@@ -3,7 +3,7 @@
 ``pose_editor.ipynb`` makes ``PoseEditor(demo_video(), "session.humocap.json")``. The test
 opens and runs it, then, as a person would:
 
-1. moves the ``l_elbow x°`` slider with the keyboard 20 times and sees 20 different images
+1. moves the ``l_elbow x°`` slider (labelled "Left elbow · bend −") with the keyboard 20 times and sees 20 different images
    (the threading trap: with ``commsOverSubshells`` on, ipykernel 7 delivers widget messages
    on a kernel subshell thread; an EGL context belongs to the thread that made it, and a
    render from another thread silently returns the previous image -- which would show here
@@ -80,6 +80,8 @@ STEP_DEG = 0.5        # the joint sliders' step (PoseEditor: FloatSlider(step=0.
 SCRUB_PRESSES = 5     # frame slider steps
 KEY_FRAME = 60        # typed into the frame readout; "Set key" there
 MORE_PRESSES = 6      # elbow steps on KEY_FRAME (auto-key)
+#: the l_elbow x slider, by its visible label (humocap.body_terms.axis_terms)
+ELBOW = "Left elbow · bend −"
 BETWEEN_FRAME = 35    # between the keys: l_elbow x interpolates to -11.75°, off the 0.5° grid
 LAST_FRAME = 90       # where the session is left (no key there; the pose holds the last key)
 LAST_METHOD = "spline"
@@ -144,7 +146,7 @@ def label_re(frame: int, kind: str) -> re.Pattern:
 def show_left_arm(page):
     """Pick ``l_elbow`` in the joint dropdown: the editor opens the "Left arm" group."""
     dropdown(page, "joint").select_option("l_elbow")
-    handle = slider_handle(slider(page, "l_elbow x°"))
+    handle = slider_handle(slider(page, ELBOW))
     handle.wait_for(state="visible", timeout=WAIT_S * 1000)
     return handle
 
@@ -158,6 +160,13 @@ def open_group(page, title: str, description: str):
     handle = slider_handle(slider(page, description))
     handle.wait_for(state="visible", timeout=WAIT_S * 1000)
     return handle
+
+
+def cut_labels(page) -> list[str]:
+    """The visible slider labels whose text does not fit (``scrollWidth > clientWidth``)."""
+    return output_area(page).locator(".widget-slider label.widget-label").evaluate_all(
+        "els => els.filter(e => e.offsetParent !== null && e.scrollWidth > e.clientWidth)"
+        ".map(e => e.textContent)")
 
 
 def readout_of(page, description: str) -> str:
@@ -287,7 +296,8 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     kernel_said = output_area(page).filter(has_text="pose editor ready").inner_text(timeout=WAIT_S * 1000)
     browser_metrics(kernel_said.strip())
     handle = show_left_arm(page)
-    assert readout_of(page, "l_elbow x°") == "0.0"
+    assert readout_of(page, ELBOW) == "0.0"
+    assert cut_labels(page) == []                # body-term labels in full (issue 16)
 
     # -- 1. twenty keyboard steps of the elbow: twenty different images
     keep_image_bytes(page)
@@ -311,7 +321,7 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     for c in changes:
         assert image_pixels(c).shape == (360, 640, 3)
     after_presses = -STEP_DEG * PRESSES
-    assert readout_of(page, "l_elbow x°") == f"{after_presses:.1f}"
+    assert readout_of(page, ELBOW) == f"{after_presses:.1f}"
     expect(frame_label(page)).to_have_text(label_re(0, "key"), timeout=WAIT_S * 1000)
     expect(status_line(page)).to_contain_text(re.compile(r"^1 key · autosaved"), timeout=WAIT_S * 1000)
 
@@ -352,7 +362,7 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     expect(frame_label(page)).to_have_text(label_re(KEY_FRAME, "interpolated"), timeout=WAIT_S * 1000)
     assert slider_readout(frame) == str(KEY_FRAME)
     # the only key is at 0, and it holds: the elbow shows its angle here too
-    assert readout_of(page, "l_elbow x°") == f"{after_presses:.1f}"
+    assert readout_of(page, ELBOW) == f"{after_presses:.1f}"
 
     # write the latency now: CI records it even if a later step fails
     record_results(page, comms, loads, decoded, scrub, load_before, load_after, opened_s, kernel_said)
@@ -369,7 +379,7 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
         change = press_and_wait(page, img, handle, "ArrowLeft", previous, f"elbow press {k} on {KEY_FRAME}")
         previous = change.src
     final_deg = after_presses - STEP_DEG * MORE_PRESSES
-    assert readout_of(page, "l_elbow x°") == f"{final_deg:.1f}"
+    assert readout_of(page, ELBOW) == f"{final_deg:.1f}"
 
     def edited(d):
         key = keys_by_frame(d).get(KEY_FRAME)
@@ -419,15 +429,15 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     assert dropdown(page, "between keys").input_value() == LAST_METHOD
     assert dropdown(page, "joint").input_value() == "l_elbow"
     # after the last key the pose holds it
-    assert readout_of(page, "l_elbow x°") == f"{final_deg:.1f}"
+    assert readout_of(page, ELBOW) == f"{final_deg:.1f}"
     # and the restored editor works: back to the key frame, one more step, a new image
     keep_image_bytes(page)
     previous = img.get_attribute("src")
     pressed = set_slider_value(page, slider(page, "frame"), KEY_FRAME)
     change = wait_image_change(page, img, previous, timeout=WAIT_S, pressed_at=pressed)
     expect(frame_label(page)).to_have_text(label_re(KEY_FRAME, "key"), timeout=WAIT_S * 1000)
-    handle = open_group(page, "Left arm", "l_elbow x°")
-    assert readout_of(page, "l_elbow x°") == f"{final_deg:.1f}"
+    handle = open_group(page, "Left arm", ELBOW)
+    assert readout_of(page, ELBOW) == f"{final_deg:.1f}"
     change = press_and_wait(page, img, handle, "ArrowLeft", change.src, "elbow press after the reload")
     assert change.sha256 not in hashes
     doc = wait_for_json(keys_path, WAIT_S, lambda d: math.isclose(
@@ -449,6 +459,12 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     expect(frame_label(page)).to_have_text(label_re(119, "interpolated"), timeout=WAIT_S * 1000)
     assert slider_readout(slider(page, "frame")) == "119"
     browser_metrics(f"suggest key frames: {len(candidates)} candidates {candidates}")
+
+    # -- every label in full, the longest ones too: the right arm's, the camera and subject's
+    open_group(page, "Right arm", "Right shoulder · raise forward −")
+    open_group(page, "Camera & subject", "Camera · focal (px)")
+    open_group(page, "Segment lengths", "Pelvis (hip width)")
+    assert cut_labels(page) == []
 
     # -- the page never asked for anything off this machine, and said nothing alarming
     assert page.humocap_log.offsite_requests == []
