@@ -466,6 +466,25 @@ def test_pose_editor_in_jupyterlab(pose_lab, comms, page, keys_file_on_failure, 
     open_group(page, "Segment lengths", "Pelvis (hip width)")
     assert cut_labels(page) == []
 
+    # -- 7. Replay: the preview is built in the kernel, the player takes the frame's place and
+    #       plays; paused, the editor is on the frame the player stopped on, its image back
+    set_slider_value(page, slider(page, "frame"), 0)
+    expect(frame_label(page)).to_have_text(label_re(0, "key"), timeout=WAIT_S * 1000)
+    button(page, "Replay").click()
+    video = output_area(page).locator("video.humocap-replay")
+    expect(video).to_be_visible(timeout=4 * WAIT_S * 1000)
+    expect(video.locator("xpath=..")).to_have_attribute("data-playing", "1", timeout=WAIT_S * 1000)
+    expect(img).to_be_hidden()
+    page.wait_for_timeout(1500)
+    video.evaluate("v => v.pause()")
+    expect(video).to_be_hidden(timeout=WAIT_S * 1000)
+    expect(img).to_be_visible()
+    expect(frame_label(page)).not_to_have_text(label_re(0, "key"), timeout=WAIT_S * 1000)
+    stopped = int(slider_readout(slider(page, "frame")))
+    assert 0 < stopped < N_FRAMES, stopped
+    browser_metrics(f"replay: paused on frame {stopped}, "
+                    f"{video.locator('xpath=..').get_attribute('data-rate')} images/s")
+
     # -- the page never asked for anything off this machine, and said nothing alarming
     assert page.humocap_log.offsite_requests == []
     assert page.humocap_log.errors == []
