@@ -52,8 +52,11 @@ print(f"demo clip: {len(video)} frames, {video.size[0]}x{video.size[1]} px, {vid
 # ## The editor
 # Run the next cell and the editor appears: the video frame with the model on top, the frame
 # slider and play button, the key buttons, the status line (key count, autosave, warnings) and
-# the joint sliders grouped by body part (degrees, in each joint's Euler order; the *Body*
-# group also moves the whole body, in metres).
+# the joint sliders grouped by body part, labelled in body terms with their sign ("Left elbow ·
+# bend −"; degrees, in each joint's Euler order; hover a label for the H-Anim joint and axis; the
+# *Body* group also moves the whole body, in metres). *Camera & subject* sets the camera's height,
+# distance, tilt and focal (about the model), the person's height and segment lengths, and the
+# body's depth; with *Place* on, a click on the frame moves the model there.
 
 # %%
 KEYS = Path("demo.humocap.json")
@@ -112,10 +115,12 @@ again
 
 # %% [markdown]
 # ## Replay and export
-# Press ▶ in the editor to replay the interpolated motion over the video (the *between keys*
-# menu picks the interpolation). To share it, export an overlay video: the shaded model, or the
-# fast stick figure. The default `.mp4` codec (MPEG-4 Part 2) is the fastest and plays in desktop
-# players; `codec="h264"` makes a file that also plays in the browser, here below.
+# Press *Replay* in the editor (or Space on the frame) to replay the interpolated motion over the
+# video at the clip's frame rate (the *between keys* menu picks the interpolation): it is encoded
+# once in the background, then played by the browser; pause it and the editor is on that frame.
+# To share it, export an overlay video: the shaded model, or the fast stick figure. The default
+# `.mp4` codec (MPEG-4 Part 2) is the fastest and plays in desktop players; `codec="h264"` makes
+# a file that also plays in the browser, here below.
 
 # %%
 from IPython.display import Video
