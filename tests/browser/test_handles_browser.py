@@ -20,7 +20,9 @@ viewport, as a person would:
 6. closes the editor from a new cell: it greys out and says so.
 
 It runs with JupyterLab's ``commsOverSubshells`` ``"disabled"`` and ``"perCommTarget"``.
-The drag latency (median, p90) goes to the "browser timings" section of pytest's summary.
+The drag latency (median, p90) goes to the "browser timings" section of pytest's summary and
+to ``benchmarks/RESULTS.md``, one section per setting (``HUMOCAP_BROWSER_RESULTS`` names
+another file), rewritten by every run of the test.
 """
 
 from __future__ import annotations
@@ -28,8 +30,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
 import re
 import statistics
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +60,7 @@ from .harness import (
     wait_for_json,
     wait_image_change,
     wait_kernel_idle,
+    write_results_section,
 )
 from .harness import open_notebook as open_nb
 
@@ -243,6 +248,35 @@ def projected_joints(keys_path: Path) -> dict:
 # --------------------------------------------------------------------------- the test
 
 
+RESULTS = Path(os.environ.get("HUMOCAP_BROWSER_RESULTS", Path(__file__).resolve().parents[2] / "benchmarks"
+                             / "RESULTS.md"))
+SECTION = "## Browser: handle drag → composited image (commsOverSubshells: {comms})"
+
+
+def record_latency(page, comms: str, latencies: list[float], load_before, load_after) -> None:
+    browser = page.context.browser
+    body = [
+        (f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `pytest tests/browser/test_handles_browser.py` "
+         "(every run of the test, CI's included, rewrites this section)."),
+        "",
+        (f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, load average {load_before[0]:.2f} before the drags, "
+         f"{load_after[0]:.2f} after; Chromium {browser.version if browser else '?'} (headless); "
+         f"JupyterLab's `commsOverSubshells` `{comms}`."),
+        "",
+        (f"Workload: `PoseEditor` on frame {FRAME} of the street clip (1280×720, shown at 960 px), mesh view; "
+         f"{len(JOINTS)} joint handles dragged by the mouse onto the MediaPipe landmarks, a few pointer moves "
+         "each; each time is from a `pointermove` to the `load` of the next composited image, in the page "
+         "(the fit, the render, the JPEG and JupyterLab's round trip)."),
+        "",
+        "| pointer move → composited image | n | median ms | p90 ms | min ms | max ms | target |",
+        "|---|---:|---:|---:|---:|---:|---|",
+        (f"| handle drag | {len(latencies)} | {statistics.median(latencies):.1f} | {percentile(latencies, 90):.1f} | "
+         f"{min(latencies):.1f} | {max(latencies):.1f} | ≤ {LATENCY_TARGET_MS:.0f} ms median: "
+         f"{'PASS' if statistics.median(latencies) <= LATENCY_TARGET_MS else 'FAIL'} |"),
+    ]
+    write_results_section(RESULTS, SECTION.format(comms=comms), body)
+
+
 def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, street, comms, page,
                                                               browser_metrics, stopwatch):
     _, landmarks = street
@@ -286,6 +320,7 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
                     f"p90 {p90:.1f} ms, max {max(latencies):.1f} ms; load average {load_before[0]:.2f} "
                     f"before, {load_after[0]:.2f} after")
     print(f"\ndrag latency (comms {comms}): median {median:.1f} ms, p90 {p90:.1f} ms, n {len(latencies)}")
+    record_latency(page, comms, latencies, load_before, load_after)
 
     wait_for_json(keys_path, WAIT_S, lambda d: any(k["frame"] == FRAME and set(k.get("targets", {})) == set(JOINTS)
                                                    for k in d["keys"]), f"the key of {FRAME} with twelve targets")

@@ -3,7 +3,8 @@
 ``pose_editor.ipynb`` makes ``PoseEditor(demo_video(), "session.humocap.json")``. The test
 opens and runs it, then, as a person would:
 
-1. moves the ``l_elbow x°`` slider (labelled "Left elbow · bend −") with the keyboard 20 times and sees 20 different images
+1. moves the ``l_elbow x°`` slider (labelled "Left elbow · bend −") with the keyboard 20
+   times and sees 20 different images
    (the threading trap: with ``commsOverSubshells`` on, ipykernel 7 delivers widget messages
    on a kernel subshell thread; an EGL context belongs to the thread that made it, and a
    render from another thread silently returns the previous image -- which would show here
