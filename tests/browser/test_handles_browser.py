@@ -321,6 +321,8 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
                     f"before, {load_after[0]:.2f} after")
     print(f"\ndrag latency (comms {comms}): median {median:.1f} ms, p90 {p90:.1f} ms, n {len(latencies)}")
     record_latency(page, comms, latencies, load_before, load_after)
+    if os.environ.get("HUMOCAP_SCREENSHOT"):      # the README's picture: the editor after the twelve drags
+        page.screenshot(path=os.environ["HUMOCAP_SCREENSHOT"], timeout=30_000)
 
     wait_for_json(keys_path, WAIT_S, lambda d: any(k["frame"] == FRAME and set(k.get("targets", {})) == set(JOINTS)
                                                    for k in d["keys"]), f"the key of {FRAME} with twelve targets")
