@@ -16,7 +16,7 @@ from humocap import _quat, forward_kinematics
 from humocap.camera import Camera
 from humocap.errors import HumocapError
 from humocap.fit import ANATOMICAL_LIMITS_DEG, anatomical_limits, branch, depth_alternatives, fit_pose, flip
-from humocap.fit._model import model_for, project, projection_jacobian
+from humocap.fit._model import camera_base, model_for, project
 
 SK = humocap.Skeleton.humanoid(1.75)
 CAM = Camera.default(1920, 1080)
@@ -50,10 +50,13 @@ def test_the_jacobian_matches_finite_differences(rng):
     q = _quat.from_rotvec(rng.normal(0, 1, (B, 3)))
     t = np.array([[0.1, 0.9, -0.2], [-0.3, 1.0, 0.4]])
     idx = np.arange(m.n_points)
-    P, W, A = m.fk(t, q, e)
-    X = m.points(P, W, idx)
-    uv, Xc = project(CAM, X)
-    jac = projection_jacobian(CAM, Xc) @ m.point_jacobian(t, P, A, X, idx)
+    base = camera_base(CAM)
+    T, R, M2 = m.frames(t, q, e, base)
+    Xc = m.points_of(T, idx)
+    jac = m.pixel_jacobian(CAM.focal, Xc, T, m.axes(T, R, M2, base), CAM.rotation, idx).reshape(B, -1, 2, m.n_params)
+    P, W, _ = m.fk(t, q, e)
+    uv = project(CAM, m.points(P, W, idx))[0]
+    np.testing.assert_allclose(uv, CAM.project(m.points(P, W, idx).reshape(-1, 3)).reshape(uv.shape), atol=1e-9)
     h = 1e-6
     for k in range(m.n_params):
         tt, qq, ee = t.copy(), q.copy(), e.copy()

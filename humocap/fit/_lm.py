@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _quat
-from ._model import N_ROOT, Model, project, projection_jacobian
+from ._model import N_ROOT, Model, camera_base
 
-__all__ = ["Problem", "State", "evaluate", "solve", "LOSSES"]
+__all__ = ["Problem", "State", "Evaluation", "evaluate", "residuals", "normal_equations", "solve", "LOSSES"]
 
 LOSSES = ("squared", "huber", "cauchy")
 
@@ -81,61 +81,137 @@ def _robust(loss: str, s: np.ndarray, c: float):
     return 0.5 * c * c * np.log1p(u), 1.0 / (1.0 + u)
 
 
-def _root_delta(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-    return _quat.rotvec(_quat.multiply(q, _quat.conjugate(q_ref)))
+def _right_product(p: np.ndarray) -> np.ndarray:
+    """Matrices (B, 4, 4) with ``M @ q = q * p`` (Hamilton product) for quaternions p (B, 4)."""
+    w, x, y, z = p.T
+    return np.stack([np.stack([w, -x, -y, -z], -1), np.stack([x, w, z, -y], -1),
+                     np.stack([y, -z, w, x], -1), np.stack([z, y, -x, w], -1)], axis=1)
+
+
+def _turn(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``exp(w) * q`` (B, 4), renormalised: ``q`` turned by the world-frame rotation vectors w."""
+    a = np.sqrt(np.sum(w * w, axis=-1))
+    dq = np.empty((len(q), 4))
+    dq[:, 0] = np.cos(a / 2)
+    dq[:, 1:] = w * (0.5 * np.sinc(a / (2 * np.pi)))[:, None]    # sin(a/2)/a, exact at a = 0
+    out = (_right_product(q) @ dq[..., None])[..., 0]
+    return out / np.sqrt(np.sum(out * out, axis=-1, keepdims=True))
+
+
+def _root_delta(q: np.ndarray, to_ref: np.ndarray) -> np.ndarray:
+    """Rotation vectors (B, 3) of ``q * q_ref⁻¹``, with ``to_ref = _right_product(q_ref⁻¹)``."""
+    r = (to_ref @ q[..., None])[..., 0]
+    r = np.where(r[:, :1] < 0, -r, r)                 # w >= 0: the angle in [0, π]
+    s = np.sqrt(np.sum(r[:, 1:] * r[:, 1:], axis=-1))
+    w = r[:, 0]
+    factor = np.where(s > 1e-8, 2.0 * np.arctan2(s, w) / np.maximum(s, 1e-300), 2.0 / np.maximum(w, 1e-300))
+    return r[:, 1:] * factor[:, None]
+
+
+class _Prepared:
+    """What a problem's evaluations share (built once per problem and reference)."""
+
+    def __init__(self, pb: Problem):
+        m = pb.model
+        N = m.n_params
+        self.q_ref = pb.q_ref
+        self.to_ref = _right_product(_quat.conjugate(pb.q_ref))
+        self.base = camera_base(pb.camera)
+        self.centre = np.array([pb.camera.cx, pb.camera.cy])
+        diag = np.empty(N)
+        diag[0:3] = pb.prior_t ** 2
+        diag[3:6] = pb.prior_r ** 2
+        diag[6:] = pb.prior_e ** 2
+        self.diag = diag
+        self.mask = m.moves_mask(pb.idx)
+
+
+def _prepared(pb: Problem) -> _Prepared:
+    prep = pb.__dict__.get("_prep")
+    if prep is None or prep.q_ref is not pb.q_ref:
+        prep = _Prepared(pb)
+        pb.__dict__["_prep"] = prep
+    return prep
+
+
+class Evaluation:
+    """One evaluation of a batch: cost (B,), pixels (B, n, 2) and what the normal
+    equations reuse (:func:`normal_equations`)."""
+
+    __slots__ = ("cost", "uv", "r", "omega", "Xc", "frames", "dt", "dr", "de")
+
+
+def residuals(pb: Problem, st: State) -> Evaluation:
+    """Cost and pixels of every pose of ``st`` (no derivatives)."""
+    m = pb.model
+    prep = _prepared(pb)
+    T, R, M2 = m.frames(st.t, st.q, st.e, prep.base)              # camera-frame transforms
+    Xc = m.points_of(T, pb.idx)
+    z = Xc[..., 2:3]
+    uv = pb.camera.focal * Xc[..., :2] / np.where(z > 1e-6, z, 1e-6) + prep.centre
+    r = uv - pb.targets
+    s = np.sqrt(np.sum(r * r, axis=-1))
+    rho, omega = _robust(pb.loss, s, pb.scale)
+    dt = st.t - pb.t_ref
+    dr = _root_delta(st.q, prep.to_ref)
+    de = (st.e - pb.e_ref)[:, 1:].reshape(len(st.e), -1)
+    cost = (np.sum(pb.weights * rho, axis=-1) + 0.5 * pb.prior_t ** 2 * np.sum(dt * dt, -1)
+            + 0.5 * pb.prior_r ** 2 * np.sum(dr * dr, -1) + 0.5 * pb.prior_e ** 2 * np.sum(de * de, -1))
+    behind = np.any(z[..., 0] <= 1e-6, axis=-1)
+    ev = Evaluation()
+    ev.cost = np.where(behind, np.inf, cost)
+    ev.uv, ev.r, ev.omega, ev.Xc, ev.frames, ev.dt, ev.dr, ev.de = uv, r, omega, Xc, (T, R, M2), dt, dr, de
+    return ev
+
+
+def normal_equations(pb: Problem, ev: Evaluation):
+    """H (B, N, N), g (B, N) of the reweighted problem (prior included) at ``ev``."""
+    m = pb.model
+    prep = _prepared(pb)
+    B = len(ev.cost)
+    T, R, M2 = ev.frames
+    A = m.axes(T, R, M2, prep.base)
+    Ju = m.pixel_jacobian(pb.camera.focal, ev.Xc, T, A, pb.camera.rotation, pb.idx)   # (B, 2n, N)
+    sw = np.sqrt(pb.weights * ev.omega)                                 # (B, n)
+    sw2 = np.repeat(sw, 2, axis=1)                                      # (B, 2n)
+    Jw = Ju * sw2[..., None]
+    rw = ev.r.reshape(B, -1) * sw2
+    JwT = Jw.swapaxes(-1, -2)
+    H = JwT @ Jw
+    g = (JwT @ rw[..., None])[..., 0]
+    N = m.n_params
+    H.reshape(B, N * N)[:, ::N + 1] += prep.diag
+    g[:, 0:3] += pb.prior_t ** 2 * ev.dt
+    g[:, 3:6] += pb.prior_r ** 2 * ev.dr
+    g[:, 6:] += pb.prior_e ** 2 * ev.de
+    return H, g
 
 
 def evaluate(pb: Problem, st: State, jacobian: bool = True):
     """Cost (B,), pixels (B, n, 2), and with ``jacobian`` the normal equations H (B, N, N),
     g (B, N) of the reweighted problem (prior included)."""
-    m = pb.model
-    P, W, A = m.fk(st.t, st.q, st.e)
-    X = m.points(P, W, pb.idx)
-    uv, Xc = project(pb.camera, X)
-    r = uv - pb.targets
-    s = np.sqrt(np.sum(r * r, axis=-1))
-    rho, omega = _robust(pb.loss, s, pb.scale)
-    dt = st.t - pb.t_ref
-    dr = _root_delta(st.q, pb.q_ref)
-    de = (st.e - pb.e_ref)[:, 1:].reshape(len(st.e), -1)
-    cost = (np.sum(pb.weights * rho, axis=-1) + 0.5 * pb.prior_t ** 2 * np.sum(dt * dt, -1)
-            + 0.5 * pb.prior_r ** 2 * np.sum(dr * dr, -1) + 0.5 * pb.prior_e ** 2 * np.sum(de * de, -1))
-    behind = np.any(Xc[..., 2] <= 1e-6, axis=-1)
-    cost = np.where(behind, np.inf, cost)
+    ev = residuals(pb, st)
     if not jacobian:
-        return cost, uv, None, None
-    Jx = m.point_jacobian(st.t, P, A, X, pb.idx)
-    Ju = projection_jacobian(pb.camera, Xc) @ Jx                                  # (B, n, 2, N)
-    w = (pb.weights * omega)[..., None, None]
-    Jw = (Ju * np.sqrt(w)).reshape(len(st.e), -1, m.n_params)
-    rw = (r * np.sqrt(w[..., 0])).reshape(len(st.e), -1)
-    JwT = Jw.transpose(0, 2, 1)
-    H = JwT @ Jw
-    g = (JwT @ rw[..., None])[..., 0]
-    N = m.n_params
-    diag = np.empty(N)
-    diag[0:3] = pb.prior_t ** 2
-    diag[3:6] = pb.prior_r ** 2
-    diag[6:] = pb.prior_e ** 2
-    H[:, np.arange(N), np.arange(N)] += diag
-    g[:, 0:3] += pb.prior_t ** 2 * dt
-    g[:, 3:6] += pb.prior_r ** 2 * dr
-    g[:, 6:] += pb.prior_e ** 2 * de
-    return cost, uv, H, g
+        return ev.cost, ev.uv, None, None
+    H, g = normal_equations(pb, ev)
+    return ev.cost, ev.uv, H, g
 
 
 def _step(H, g, mu, hold):
     """Damped step -(H + μ diag H)⁻¹ g with the parameters in ``hold`` (B, N) kept still."""
-    N = H.shape[-1]
-    d = H[:, np.arange(N), np.arange(N)]
+    B, N = g.shape
+    d = H.reshape(B, N * N)[:, ::N + 1]
     d = np.maximum(d, DAMPING_FLOOR * d.mean(axis=-1, keepdims=True))
-    A = H + (mu[:, None] * d)[:, :, None] * np.eye(N)
+    A = H.copy()
+    A.reshape(B, N * N)[:, ::N + 1] += mu[:, None] * d
     if hold is not None and hold.any():
         keep = ~hold
-        A = A * keep[:, :, None] * keep[:, None, :] + hold[:, :, None] * np.eye(N)
+        A *= keep[:, :, None] & keep[:, None, :]
+        A.reshape(B, N * N)[:, ::N + 1] += hold
         g = g * keep
     step = -np.linalg.solve(A, g[..., None])[..., 0]
-    big = np.maximum(np.max(np.abs(step[:, :3]), -1) / MAX_STEP_M, np.max(np.abs(step[:, 3:]), -1) / MAX_STEP_RAD)
+    a = np.abs(step)
+    big = np.maximum(a[:, :3].max(-1) / MAX_STEP_M, a[:, 3:].max(-1) / MAX_STEP_RAD)
     return step / np.maximum(big, 1.0)[:, None]
 
 
@@ -166,17 +242,22 @@ def solve(pb: Problem, st: State, max_iter: int = 50, tol: float = 1e-10, mu0: f
             se = step[:, N_ROOT:]
         e_new = st.e.copy()
         e_new[:, 1:] = np.clip(x + se, lo, hi).reshape(B, -1, 3)
-        q_new = _quat.multiply(_quat.from_rotvec(step[:, 3:6]), st.q)
-        q_new /= np.linalg.norm(q_new, axis=-1, keepdims=True)
+        q_new = _turn(st.q, step[:, 3:6])
         trial = State(st.t + step[:, 0:3], q_new, e_new)
-        c_new, _, H_new, g_new = evaluate(pb, trial)
+        ev = residuals(pb, trial)
+        c_new = ev.cost
         better = (c_new < cost) & ~done
         gain = cost - c_new
         small_step = np.max(np.abs(step), axis=-1) < 1e-9
         iters += ~done
-        st = st.take(better, trial)
-        H = np.where(better[:, None, None], H_new, H)
-        g = np.where(better[:, None], g_new, g)
+        if better.all():                       # the usual case: no rejected pose to keep
+            st = trial
+            H, g = normal_equations(pb, ev)
+        elif better.any():                     # derivatives only where a step is taken
+            st = st.take(better, trial)
+            H_new, g_new = normal_equations(pb, ev)
+            H = np.where(better[:, None, None], H_new, H)
+            g = np.where(better[:, None], g_new, g)
         finished = (better & (gain <= tol * np.maximum(cost, 1e-12) + 1e-14)) | small_step | (mu > 1e12)
         cost = np.where(better, c_new, cost)
         mu = np.where(better, mu / 3.0, mu * 4.0)

@@ -27,7 +27,7 @@ import numpy as np
 from .. import _quat
 from ..skeleton import Skeleton
 
-__all__ = ["Model", "model_for", "N_ROOT", "project", "projection_jacobian", "rotations_from_euler"]
+__all__ = ["Model", "model_for", "N_ROOT", "project", "camera_base", "quat_matrix", "rotations_from_euler"]
 
 #: Columns of the root: translation (3) and rotation vector (3).
 N_ROOT = 6
@@ -92,36 +92,53 @@ class Model:
         self.slot_axes = axes                                # (J, 3 slots, 3)
         self.slot_skew = _skew(axes)                         # (J, 3, 3, 3)
         self.slot_outer = axes[..., :, None] * axes[..., None, :]
+        self.slot_perp = _EYE - self.slot_outer                      # R(a, θ) = aaᵀ + cos θ (I - aaᵀ) + sin θ [a]×
+        self.point_h = np.concatenate([self.point_offsets, np.ones((self.n_points, 1))], axis=1)
+        self._masks: dict[bytes, np.ndarray] = {}
         self.root_order = skeleton.euler_orders[0]
-        self._pairs: dict[bytes, tuple] = {}
         self.level_parents = [(js, self.parents[js]) for js in self.levels]
         self.parent0 = np.maximum(self.parents, 0)
 
     # ------------------------------------------------------------------ kinematics
+    def frames(self, t: np.ndarray, q: np.ndarray, e: np.ndarray, base: np.ndarray | None = None):
+        """Joint transforms ``T`` (B, J, 4, 4) in the frame that ``base`` (4, 4) maps the
+        world to (default: the world), and the slot rotations ``R`` (B, J, 3, 3, 3) and
+        first two slots' product ``M2`` (B, J, 3, 3) that :meth:`axes` needs."""
+        B, J = e.shape[0], self.n_joints
+        c, s = np.cos(e)[..., None, None], np.sin(e)[..., None, None]   # (B, J, 3, 1, 1)
+        R = self.slot_outer + c * self.slot_perp + s * self.slot_skew   # Rodrigues, per slot
+        M2 = R[:, :, 0] @ R[:, :, 1]
+        L = np.empty((B, J, 4, 4))
+        np.matmul(M2, R[:, :, 2], out=L[:, :, :3, :3])                  # the local rotations
+        L[:, :, :3, 3] = self.offsets
+        L[:, :, 3] = _BOTTOM
+        T = np.empty((B, J, 4, 4))
+        root = np.empty((B, 4, 4))
+        root[:, :3, :3] = quat_matrix(q)
+        root[:, :3, 3] = t
+        root[:, 3] = _BOTTOM
+        T[:, 0] = root if base is None else base @ root
+        for js, ps in self.level_parents:
+            T[:, js] = T[:, ps] @ L[:, js]
+        return T, R, M2
+
+    def axes(self, T: np.ndarray, R: np.ndarray, M2: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+        """The rotation axes ``A`` (B, J, 3 slots, 3) of every joint's angles, in the frame of
+        ``T`` (see :meth:`frames`, same ``base``); the root's are the world axes (the solver
+        turns the body by a world-frame rotation vector), seen in that frame."""
+        # each slot's axis in the parent's frame: e_1, R1 e_2, R1 R2 e_3
+        V = np.empty(R.shape[:2] + (3, 3))                              # (B, J, 3, 3 slots)
+        V[..., 0] = self.slot_axes[:, 0]
+        V[..., 1:2] = R[:, :, 0] @ self.slot_axes[:, 1, :, None]
+        V[..., 2:3] = M2 @ self.slot_axes[:, 2, :, None]
+        A = (T[:, self.parent0, :3, :3] @ V).swapaxes(-1, -2)
+        A[:, 0] = _EYE if base is None else base[:3, :3].T
+        return A
+
     def fk(self, t: np.ndarray, q: np.ndarray, e: np.ndarray):
         """World joint centres P (B, J, 3), rotations W (B, J, 3, 3), slot axes A (B, J, 3, 3)."""
-        B, J = e.shape[0], self.n_joints
-        c, s = np.cos(e), np.sin(e)                          # (B, J, 3)
-        R = (c[..., None, None] * _EYE + s[..., None, None] * self.slot_skew
-             + (1.0 - c)[..., None, None] * self.slot_outer)  # (B, J, 3 slots, 3, 3)
-        M1 = R[:, :, 0]
-        M2 = M1 @ R[:, :, 1]
-        local = M2 @ R[:, :, 2]                              # (B, J, 3, 3)
-        # the slot axes in the parent's frame: e_1, R1 e_2, R1 R2 e_3
-        V = np.stack([np.broadcast_to(self.slot_axes[:, 0], (B, J, 3)),
-                      (M1 @ self.slot_axes[:, 1, :, None])[..., 0],
-                      (M2 @ self.slot_axes[:, 2, :, None])[..., 0]], axis=-1)   # (B, J, 3, 3 slots)
-        W = np.empty((B, J, 3, 3))
-        P = np.empty((B, J, 3))
-        W[:, 0] = _quat.matrix(q)
-        P[:, 0] = t
-        for js, ps in self.level_parents:
-            Wp = W[:, ps]
-            W[:, js] = Wp @ local[:, js]
-            P[:, js] = P[:, ps] + (Wp @ self.offsets[js, :, None])[..., 0]
-        A = (W[:, self.parent0] @ V).swapaxes(-1, -2)        # (B, J, 3 slots, 3)
-        A[:, 0] = 0.0
-        return P, W, A
+        T, R, M2 = self.frames(t, q, e)
+        return T[..., :3, 3], T[..., :3, :3], self.axes(T, R, M2)
 
     def points(self, P: np.ndarray, W: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """World positions (B, n, 3) of the points ``idx`` (default all)."""
@@ -129,26 +146,80 @@ class Model:
         car = self.carrier[idx]
         return P[:, car] + (W[:, car] @ self.point_offsets[idx, :, None])[..., 0]
 
-    def point_jacobian(self, t, P, A, X, idx):
-        """dX/dparams, shape (B, n, 3, N), for the points ``idx`` at positions X (B, n, 3)."""
-        B, n = X.shape[:2]
-        out = np.zeros((B, n, 3, self.n_params))
-        out[:, :, :, 0:3] = np.eye(3)
-        out[:, :, :, 3:6] = -_skew(X - t[:, None, :])
+    def points_of(self, T: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """Positions (B, n, 3) of the points ``idx`` in the frame of ``T`` (:meth:`frames`)."""
+        return (T[:, self.carrier[idx]] @ self.point_h[idx, :, None])[..., :3, 0]
+
+    def moves_mask(self, idx: np.ndarray) -> np.ndarray:
+        """(2 n, N) 1.0 where a parameter moves a targeted point's pixel row (cached)."""
         key = idx.tobytes()
-        pairs = self._pairs.get(key)
-        if pairs is None:                     # (joint, point) pairs where the joint moves the point
-            jj, pp = np.nonzero(self.moves[1:, idx])
-            cols = 6 + 3 * jj[:, None] + np.arange(3)                   # (k, 3)
-            pairs = (jj + 1, pp, cols)
-            if len(self._pairs) > 64:
-                self._pairs.clear()
-            self._pairs[key] = pairs
-        jj, pp, cols = pairs
-        D = X[:, pp] - P[:, jj]                                          # (B, k, 3)
-        cr = _cross(A[:, jj], D[:, :, None, :])                          # (B, k, 3 slots, 3)
-        out[:, pp[:, None], :, cols] = cr.transpose(1, 2, 0, 3)
-        return out
+        mask = self._masks.get(key)
+        if mask is None:
+            mv = self.moves[:, idx].T.astype(float)                     # (n, J): joint j moves point p
+            mask = np.ones((len(idx), 2, self.n_params))
+            mask[:, :, N_ROOT:] = np.repeat(mv[:, 1:], 3, axis=1)[:, None, :]
+            mask = mask.reshape(2 * len(idx), self.n_params)
+            if len(self._masks) > 64:
+                self._masks.clear()
+            self._masks[key] = mask
+        return mask
+
+    def pixel_jacobian(self, focal: float, Xc: np.ndarray, T: np.ndarray, A: np.ndarray,
+                       cam_rotation: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """d(u, v)/dparams (B, 2 n, N) of the points ``idx`` at camera-frame positions Xc
+        (B, n, 3), from camera-frame transforms ``T`` and axes ``A`` (:meth:`frames` and
+        :meth:`axes` with ``base`` the camera's world-to-camera transform).
+
+        With ``g`` a row of the pinhole's derivative ``du/dX`` and ``m = X × g`` (both
+        (2, 3) per point), a rotation about axis ``a`` through ``P`` moves the pixel by
+        ``g · (a × (X - P)) = m · a + g · (P × a)``, and a translation by ``g · R_c``.  So
+        the Jacobian is one product ``[g | m] @ Q`` with ``Q`` (6, N) holding ``R_c`` and,
+        per angle, ``(P × a; a)``, masked to the joints that move each point.
+        """
+        B, n = Xc.shape[:2]
+        x, y, z = Xc[..., 0], Xc[..., 1], Xc[..., 2]
+        a = focal / z
+        ax, ay = a * x / z, a * y / z
+        G = np.zeros((B, n, 2, 6))
+        G[..., 0, 0] = a
+        G[..., 0, 2] = -ax
+        G[..., 0, 3] = -y * ax
+        G[..., 0, 4] = focal + x * ax
+        G[..., 0, 5] = -a * y
+        G[..., 1, 1] = a
+        G[..., 1, 2] = -ay
+        G[..., 1, 3] = -(focal + y * ay)
+        G[..., 1, 4] = x * ay
+        G[..., 1, 5] = a * x
+        J = self.n_joints
+        Q = np.empty((B, 6, self.n_params))
+        Q[:, :3, :3] = cam_rotation
+        Q[:, 3:, :3] = 0.0
+        Af = A.reshape(B, 3 * J, 3)
+        Q[:, :3, 3:] = _cross(np.repeat(T[:, :, :3, 3], 3, axis=1), Af).swapaxes(-1, -2)
+        Q[:, 3:, 3:] = Af.swapaxes(-1, -2)
+        return (G.reshape(B, 2 * n, 6) @ Q) * self.moves_mask(idx)
+
+
+_BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
+#: q q^T (flattened, w x y z) → the rotation matrix's 9 entries, for unit quaternions
+_QQ_TO_MATRIX = np.zeros((16, 9))
+for _i, _entries in enumerate((
+        {"ww": 1, "xx": 1, "yy": -1, "zz": -1}, {"xy": 2, "wz": -2}, {"xz": 2, "wy": 2},
+        {"xy": 2, "wz": 2}, {"ww": 1, "xx": -1, "yy": 1, "zz": -1}, {"yz": 2, "wx": -2},
+        {"xz": 2, "wy": -2}, {"yz": 2, "wx": 2}, {"ww": 1, "xx": -1, "yy": -1, "zz": 1})):
+    for _pair, _v in _entries.items():
+        _a, _b = "wxyz".index(_pair[0]), "wxyz".index(_pair[1])
+        if _a == _b:
+            _QQ_TO_MATRIX[4 * _a + _b, _i] = _v
+        else:                                   # split over the two symmetric entries
+            _QQ_TO_MATRIX[4 * _a + _b, _i] = _v / 2
+            _QQ_TO_MATRIX[4 * _b + _a, _i] = _v / 2
+
+
+def quat_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (B, 3, 3) of unit quaternions (B, 4): one product, for small B."""
+    return ((q[:, :, None] * q[:, None, :]).reshape(len(q), 16) @ _QQ_TO_MATRIX).reshape(len(q), 3, 3)
 
 
 def project(camera, X: np.ndarray):
@@ -160,15 +231,12 @@ def project(camera, X: np.ndarray):
     return uv, Xc
 
 
-def projection_jacobian(camera, Xc: np.ndarray) -> np.ndarray:
-    """d(u, v)/dX (B, n, 2, 3) at camera-frame points Xc."""
-    z = np.maximum(Xc[..., 2], 1e-6)
-    f = camera.focal / z
-    xz, yz = Xc[..., 0] / z, Xc[..., 1] / z
-    Rc = camera.rotation
-    ju = f[..., None] * (Rc[0] - xz[..., None] * Rc[2])
-    jv = f[..., None] * (Rc[1] - yz[..., None] * Rc[2])
-    return np.stack([ju, jv], axis=-2)
+def camera_base(camera) -> np.ndarray:
+    """The world-to-camera transform (4, 4) of a camera."""
+    base = np.eye(4)
+    base[:3, :3] = camera.rotation
+    base[:3, 3] = camera.translation
+    return base
 
 
 def rotations_from_euler(model: Model, q_root: np.ndarray, e: np.ndarray) -> np.ndarray:
