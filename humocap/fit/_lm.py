@@ -81,11 +81,13 @@ def _robust(loss: str, s: np.ndarray, c: float):
     return 0.5 * c * c * np.log1p(u), 1.0 / (1.0 + u)
 
 
+_RIGHT_IDX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_RIGHT_SIGN = np.array([[1.0, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]])
+
+
 def _right_product(p: np.ndarray) -> np.ndarray:
     """Matrices (B, 4, 4) with ``M @ q = q * p`` (Hamilton product) for quaternions p (B, 4)."""
-    w, x, y, z = p.T
-    return np.stack([np.stack([w, -x, -y, -z], -1), np.stack([x, w, z, -y], -1),
-                     np.stack([y, -z, w, x], -1), np.stack([z, y, -x, w], -1)], axis=1)
+    return p[:, _RIGHT_IDX] * _RIGHT_SIGN
 
 
 def _turn(q: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -67,6 +67,8 @@ class Model:
         site_offsets = np.asarray(getattr(skeleton, "site_offsets", np.zeros((0, 3))), dtype=float).reshape(-1, 3)
         self.point_names = tuple(skeleton.joint_names) + site_names
         self.n_points = len(self.point_names)
+        self.point_lookup = {n: i for i, n in enumerate(self.point_names)}
+        self.anatomical: np.ndarray | None = None            # humocap.fit._setup's cache
         self.carrier = np.concatenate([np.arange(J), site_joints]).astype(np.intp)
         self.point_offsets = np.concatenate([np.zeros((J, 3)), site_offsets])
         self.n_params = N_ROOT + 3 * (J - 1)

@@ -66,19 +66,35 @@ def _check_uv(name: str, value, camera: Camera, field: str) -> np.ndarray:
     return uv
 
 
+def _inside(camera: Camera, uv: np.ndarray) -> bool:
+    """Whether every row of ``uv`` (n, 2) is finite and inside the image (as :func:`_check_uv`)."""
+    with np.errstate(invalid="ignore"):
+        return bool(np.all((uv[:, 0] >= -0.5) & (uv[:, 0] <= camera.width - 0.5)
+                           & (uv[:, 1] >= -0.5) & (uv[:, 1] <= camera.height - 0.5)))
+
+
 def check_targets(model: Model, camera: Camera, targets, name: str = "targets") -> Targets:
     """Targets as a mapping point name → (u, v), or an array (P, 2) (or (J, 2), joints
-    only) with NaN rows for points without a target."""
+    only) with NaN rows for points without a target.  Checked in one vectorised pass; a
+    bad target is then named by the per-target checks."""
     names = model.point_names
-    idx, uvs = [], []
     if isinstance(targets, Mapping):
-        for key, value in targets.items():
-            if key not in names:
-                raise HumocapError(f"{name}: unknown joint or site {key!r}; the points are "
-                                   f"{', '.join(names)}")
-            uv = _check_uv(repr(key), value, camera, f"{name}[{key!r}]")
-            idx.append(names.index(key))
-            uvs.append(uv)
+        lookup = model.point_lookup
+        try:
+            idx = [lookup[key] for key in targets]
+            uvs = np.array(list(targets.values()), dtype=float)
+            fast = uvs.shape == (len(idx), 2) and len(idx) > 0 and _inside(camera, uvs)
+        except (KeyError, TypeError, ValueError):
+            fast = False
+        if not fast:
+            idx, rows = [], []
+            for key, value in targets.items():
+                if key not in names:
+                    raise HumocapError(f"{name}: unknown joint or site {key!r}; the points are "
+                                       f"{', '.join(names)}")
+                rows.append(_check_uv(repr(key), value, camera, f"{name}[{key!r}]"))
+                idx.append(names.index(key))
+            uvs = np.asarray(rows, dtype=float).reshape(-1, 2)
     else:
         try:
             arr = np.asarray(targets, dtype=float)
@@ -88,19 +104,19 @@ def check_targets(model: Model, camera: Camera, targets, name: str = "targets") 
         if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] not in (len(names), model.n_joints):
             raise HumocapError(f"{name}: expected shape ({len(names)}, 2) (joints then sites) or "
                                f"({model.n_joints}, 2) (joints), with NaN rows for no target; got {arr.shape}")
-        for p, row in enumerate(arr):
-            if np.all(np.isnan(row)):
-                continue
-            uv = _check_uv(names[p], row, camera, f"{name}[{p}]")
-            idx.append(p)
-            uvs.append(uv)
+        given = ~np.all(np.isnan(arr), axis=1)
+        idx = np.flatnonzero(given).tolist()
+        uvs = arr[given]
+        if not _inside(camera, uvs):
+            for p in idx:
+                _check_uv(names[p], arr[p], camera, f"{name}[{p}]")
     if not idx:
         raise HumocapError(f"{name}: no targets given (every point is missing)")
     order = np.argsort(idx)
     idx_a = np.asarray(idx, dtype=np.intp)[order]
     if len(np.unique(idx_a)) != len(idx_a):
         raise HumocapError(f"{name}: a point is given twice")
-    return Targets(idx_a, np.asarray(uvs, dtype=float)[order], tuple(names[i] for i in idx_a))
+    return Targets(idx_a, uvs[order], tuple(names[i] for i in idx_a))
 
 
 def check_weights(model: Model, tg: Targets, weights) -> np.ndarray:
@@ -137,7 +153,11 @@ def check_limits(model: Model, limits) -> np.ndarray:
     sk = model.skeleton
     if isinstance(limits, str):
         if limits == "anatomical":
-            return anatomical_limits(sk)
+            if model.anatomical is None:                # the same table every call: kept
+                lim = anatomical_limits(sk)
+                lim.setflags(write=False)
+                model.anatomical = lim
+            return model.anatomical
         if limits == "skeleton":
             return np.array(sk.limits, dtype=float)
         raise HumocapError(f"limits: expected 'anatomical', 'skeleton', None or an array, got {limits!r}")

@@ -164,12 +164,15 @@ def _ray(camera, parent: np.ndarray, point: np.ndarray):
 def branches_of_state(model: Model, camera, st: State, b: int = 0) -> dict[int, str]:
     """Branch (``"near"``/``"far"``) of every limb of pose ``b``."""
     P, W, _ = model.fk(st.t[b:b + 1], st.q[b:b + 1], st.e[b:b + 1])
-    X = model.points(P, W)[0]
-    out = {}
-    for j, p in limbs(model):
-        _, _, sA, sB = _ray(camera, P[0, j], X[p])
-        out[j] = "far" if sB > sA else "near"
-    return out
+    pairs = limbs(model)
+    js = np.array([j for j, _ in pairs], dtype=np.intp)
+    ps = np.array([p for _, p in pairs], dtype=np.intp)
+    X = model.points(P, W, ps)[0]
+    C = camera.position
+    d = X - C
+    sB = np.sqrt(np.sum(d * d, axis=-1))
+    sA = np.sum((P[0, js] - C) * d, axis=-1) / sB
+    return {j: ("far" if far else "near") for j, far in zip(js.tolist(), (sB > sA).tolist())}
 
 
 def flip_state(model: Model, camera, st: State, j: int, b: int = 0) -> tuple[State, bool]:

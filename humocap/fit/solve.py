@@ -34,7 +34,7 @@ from ..motion import Pose
 from ..skeleton import Skeleton
 from . import _setup
 from ._lm import State, evaluate, solve
-from ._model import N_ROOT, Model
+from ._model import N_ROOT, Model, camera_base
 from .depth import branches_of_state, choose_flips, depth_alternatives, limbs, neighbour_directions
 
 __all__ = ["PoseFit", "fit_pose", "TORSO", "START_HEADINGS_DEG"]
@@ -118,9 +118,8 @@ def _check_enough(model: Model, tg: _setup.Targets, from_rest: bool) -> None:
 
 
 def _check_in_front(model: Model, camera: Camera, st: State, tg: _setup.Targets) -> None:
-    P, W, _ = model.fk(st.t, st.q, st.e)
-    X = model.points(P, W, tg.idx)[0]
-    z = camera.depth(X)
+    T, _, _ = model.frames(st.t, st.q, st.e, camera_base(camera))
+    z = model.points_of(T, tg.idx)[0, :, 2]                 # camera-frame depth
     bad = np.flatnonzero(z <= 1e-6)
     if len(bad):
         p = bad[0]
