@@ -552,7 +552,7 @@ def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
     0.06825
     """
     n = len(skeleton)
-    q = check_quat(rotations, "rotations")
+    q = check_array(rotations, "rotations", 4)     # unit or not: see _fk (check_quat's result)
     if q.ndim < 2 or q.shape[-2] != n:
         raise HumocapError(f"rotations: expected shape (..., {n}, 4) for {n} joints, got {q.shape}")
     root = check_array(root_positions, "root_positions", 3)
@@ -570,7 +570,7 @@ def forward_kinematics(skeleton: Skeleton, root_positions: npt.ArrayLike,
                 or out[0].shape != lead + (n, 3) or out[1].shape != lead + (n, 4, 4)):
             raise HumocapError(f"out: expected two writable C-contiguous float64 arrays of shapes "
                                f"{lead + (n, 3)} and {lead + (n, 4, 4)}")
-    return _fk(skeleton, np.broadcast_to(root, lead + (3,)), np.broadcast_to(q, lead + (n, 4)), off, out)
+    return _fk(skeleton, np.broadcast_to(root, lead + (3,)), q, lead, off, out)
 
 
 def _levels(parents: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
@@ -602,20 +602,41 @@ def _scratch(shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _fk_into(levels, root: np.ndarray, q: np.ndarray, offsets: np.ndarray,
-             pos: np.ndarray, tf: np.ndarray | None) -> None:
+             pos: np.ndarray, tf: np.ndarray | None, trust: bool = False) -> bool:
     """Forward kinematics of checked inputs, written into ``pos`` (N, J, 3) and ``tf``
     (N, J, 4, 4) (or no transforms with ``tf=None``).
 
-    ``root`` (N, 3), ``q`` (N, J, 4) unit quaternions, ``offsets`` (J, 3) or (N, J, 3).
+    ``root`` (N, 3), ``q`` (N, J, 4) finite quaternions, ``offsets`` (J, 3) or (N, J, 3).
+    Unless ``trust``, returns False without writing when a quaternion is more than 1e-13
+    (in squared norm) off unit: the caller normalises (``check_quat``) and calls again.
+
     Joints are composed level by level of the tree (all joints of one depth at once), in
-    quaternion components on (joints of the level, N) planes: a few dozen array operations
-    in all, on arrays small enough to stay in the allocator's heap.
+    quaternion components on contiguous (joints, N) planes of one per-thread work array
+    laid out as the transforms' (4, 4, J, N) planes: the world rotations in the bottom
+    row, the centres in the last column; the rotation matrices are then written into the
+    planes and each output leaves with one copy.  Strided access, not arithmetic, is
+    what costs here (the quaternions arrive with a stride of J·4 values between frames),
+    and so do page faults: no temporary exceeds a level's (joints, N) plane or one
+    (J, N) plane, small enough to stay in the allocator's heap.
     """
     n_frames, n = q.shape[0], q.shape[1]
-    quat = q.transpose(2, 1, 0)                                         # (4, J, N) views
+    work = _scratch((23, n, n_frames))
+    quat = work[16:20]                                                   # (4, J, N)
+    t0, t1, t2 = work[20:23]                                             # (J, N) temporaries
+    np.copyto(quat, q.transpose(2, 1, 0))
+    if not trust:
+        w, x, y, z = quat
+        np.multiply(w, w, out=t0)
+        t0 += np.multiply(x, x, out=t1)
+        t0 += np.multiply(y, y, out=t1)
+        t0 += np.multiply(z, z, out=t1)
+        t0 -= 1.0
+        if max(-t0.min(initial=0.0), t0.max(initial=0.0)) > 1e-13:
+            return False
+    planes = work[:16].reshape(4, 4, n, n_frames)
+    W = planes[3]                                                        # (4, J, N): w, x, y, z
+    P = planes[:3, 3]                                                    # (3, J, N)
     off = offsets.T[:, :, None] if offsets.ndim == 2 else offsets.transpose(2, 1, 0)
-    P = pos.transpose(2, 1, 0)
-    W = _scratch((4, n, n_frames))
     W[:, 0] = quat[:, 0]
     P[:, 0] = root.T
     for js, ps in levels:
@@ -628,32 +649,33 @@ def _fk_into(levels, root: np.ndarray, q: np.ndarray, offsets: np.ndarray,
         vx, vy, vz = off[:, js]
         # the offset rotated into the world: v + 2w (u × v) + 2 u × (u × v), u = (ax, ay, az)
         tx, ty, tz = 2 * (ay * vz - az * vy), 2 * (az * vx - ax * vz), 2 * (ax * vy - ay * vx)
-        P[0, js] = P[0, ps] + vx + aw * tx + (ay * tz - az * ty)
-        P[1, js] = P[1, ps] + vy + aw * ty + (az * tx - ax * tz)
-        P[2, js] = P[2, ps] + vz + aw * tz + (ax * ty - ay * tx)
+        px, py, pz = P[:, ps]
+        P[0, js] = px + vx + aw * tx + (ay * tz - az * ty)
+        P[1, js] = py + vy + aw * ty + (az * tx - ax * tz)
+        P[2, js] = pz + vz + aw * tz + (ax * ty - ay * tx)
+    np.copyto(pos, P.transpose(2, 1, 0))
     if tf is None:
-        return
-    t = tf.transpose(2, 3, 1, 0)                                        # (4, 4, J, N) view
-    step = max(1, 4096 // max(n, 1))                                    # frames per block
-    for a in range(0, n_frames, step):                                  # small blocks: heap temporaries
-        w, x, y, z = W[:, :, a:a + step]
-        b = t[..., a:a + step]
-        xx, yy, zz = x * x, y * y, z * z
-        b[0, 0] = 1 - 2 * (yy + zz)
-        b[1, 1] = 1 - 2 * (xx + zz)
-        b[2, 2] = 1 - 2 * (xx + yy)
-        xy, wz = x * y, w * z
-        b[0, 1] = 2 * (xy - wz)
-        b[1, 0] = 2 * (xy + wz)
-        xz, wy = x * z, w * y
-        b[0, 2] = 2 * (xz + wy)
-        b[2, 0] = 2 * (xz - wy)
-        yz, wx = y * z, w * x
-        b[1, 2] = 2 * (yz - wx)
-        b[2, 1] = 2 * (yz + wx)
-    t[:3, 3] = P
-    t[3, :3] = 0.0
-    t[3, 3] = 1.0
+        return True
+    w, x, y, z = W
+    b = planes
+    # the rotation matrices, written in place (no temporary planes to allocate):
+    # 1 - 2 (y² + z²) on the diagonal, 2 (xy ∓ wz), 2 (xz ± wy), 2 (yz ∓ wx) off it
+    xx, yy, zz = np.multiply(x, x, out=t0), np.multiply(y, y, out=t1), np.multiply(z, z, out=t2)
+    for (r, c), (a1, a2) in (((0, 0), (yy, zz)), ((1, 1), (xx, zz)), ((2, 2), (xx, yy))):
+        d = np.add(a1, a2, out=b[r, c])
+        d *= -2
+        d += 1
+    for (i, j), (u, v), (k, m) in ((((0, 1), (1, 0)), (x, y), (w, z)), (((2, 0), (0, 2)), (x, z), (w, y)),
+                                   (((1, 2), (2, 1)), (y, z), (w, x))):
+        uv, km = np.multiply(u, v, out=t0), np.multiply(k, m, out=t1)
+        d = np.subtract(uv, km, out=b[i])
+        d *= 2
+        d = np.add(uv, km, out=b[j])
+        d *= 2
+    b[3, :3] = 0.0                                                       # the quaternions are used up
+    b[3, 3] = 1.0
+    np.copyto(tf, planes.transpose(3, 2, 0, 1))
+    return True
 
 
 def _fk_one(parents: list[int], root: list[float], q: list[list[float]], offsets: list[list[float]],
@@ -683,18 +705,26 @@ def _fk_one(parents: list[int], root: list[float], q: list[list[float]], offsets
     pos[...] = p_out
 
 
-def _fk(skeleton: Skeleton, root: np.ndarray, q: np.ndarray, offsets: np.ndarray,
+def _fk(skeleton: Skeleton, root: np.ndarray, q: np.ndarray, lead: tuple[int, ...], offsets: np.ndarray,
         out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (..., J, 3) and transforms (..., J, 4, 4) for checked, broadcast inputs."""
-    lead, n = q.shape[:-2], q.shape[-2]
+    """Positions (lead + (J, 3)) and transforms (lead + (J, 4, 4)) for checked, broadcast
+    inputs; ``q`` finite but not yet checked for unit norm: it is taken as
+    ``check_quat(q)`` (which normalises quaternions more than 1e-12 off unit), without
+    its pass over the array when every quaternion is unit to within 1e-13."""
+    n = q.shape[-2]
     if out is None:
         pos, tf = np.empty(lead + (n, 3)), np.empty(lead + (n, 4, 4))
     else:
         pos, tf = out
     if not lead and offsets.ndim == 2:
+        q = check_quat(q, "rotations")
         _fk_one(skeleton.__dict__["_parents_list"], root.tolist(), q.tolist(), offsets.tolist(), pos, tf)
         return pos, tf
     off = offsets if offsets.ndim == 2 else offsets.reshape(-1, n, 3)
-    _fk_into(skeleton.__dict__["_fk_levels"], root.reshape(-1, 3), q.reshape(-1, n, 4), off,
-             pos.reshape(-1, n, 3), tf.reshape(-1, n, 4, 4))
+    levels, root = skeleton.__dict__["_fk_levels"], root.reshape(-1, 3)
+    outs = pos.reshape(-1, n, 3), tf.reshape(-1, n, 4, 4)
+    flat = np.broadcast_to(q, lead + (n, 4)).reshape(-1, n, 4)
+    if not _fk_into(levels, root, flat, off, *outs):
+        flat = np.broadcast_to(check_quat(q, "rotations"), lead + (n, 4)).reshape(-1, n, 4)
+        _fk_into(levels, root, flat, off, *outs, trust=True)
     return pos, tf

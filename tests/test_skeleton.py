@@ -288,3 +288,35 @@ def test_forward_kinematics_writes_into_given_arrays_and_matches_a_matrix_chain(
     np.testing.assert_allclose(one[1], tf[3], atol=1e-14)
     with pytest.raises(HumocapError, match="out"):
         forward_kinematics(sk, root, q, out=(np.empty((7, 16, 3)), np.empty((7, 16, 4))))
+
+
+def test_forward_kinematics_normalises_quaternions_off_unit_and_rejects_zero_ones(sk, rng):
+    F = 30
+    root = rng.normal(size=(F, 3))
+    q = random_quats(rng, F, len(sk))
+    scale = np.ones((F, len(sk), 1))
+    scale[4, 3] = 1.5                       # one quaternion well off unit, one barely (1e-11)
+    scale[9, 7] = 1 + 1e-11
+    pos, tf = forward_kinematics(sk, root, q * scale)
+    for f in (4, 9):
+        p_ref, tf_ref = reference_fk(sk, root[f], q[f])      # scipy: the unit rotations
+        np.testing.assert_allclose(pos[f], p_ref, atol=1e-12)
+        np.testing.assert_allclose(tf[f], tf_ref, atol=1e-12)
+    bad = q.copy()
+    bad[2, 5] = 0.0
+    with pytest.raises(HumocapError, match="zero norm"):
+        forward_kinematics(sk, root, bad)
+    bad[2, 5] = np.nan
+    with pytest.raises(HumocapError, match="NaN"):
+        forward_kinematics(sk, root, bad)
+
+
+def test_forward_kinematics_of_a_long_clip_matches_the_matrix_chain_on_every_frame(sk, rng):
+    F = 1400                                 # the reference workload: 1400 frames, blocks of work
+    root = rng.normal(size=(F, 3))
+    q = random_quats(rng, F, len(sk))
+    pos, tf = forward_kinematics(sk, root, q)
+    for f in rng.choice(F, 25, replace=False):
+        p_ref, tf_ref = reference_fk(sk, root[f], q[f])
+        np.testing.assert_allclose(pos[f], p_ref, atol=1e-12)
+        np.testing.assert_allclose(tf[f], tf_ref, atol=1e-12)
