@@ -35,7 +35,7 @@ from ..skeleton import Skeleton
 from . import _setup
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model, camera_base
-from .depth import branches_of_state, choose_flips, depth_alternatives, limbs, neighbour_directions
+from .depth import branches_of_state, choose_flips, depth_alternatives, flip_state, limbs, neighbour_directions
 
 __all__ = ["PoseFit", "fit_pose", "TORSO", "START_HEADINGS_DEG"]
 
@@ -53,6 +53,11 @@ RELAXED_START_DEG = {"l_elbow": (-20, 0, 0), "r_elbow": (-20, 0, 0), "l_knee": (
 
 #: RMS (px) below which the targets count as met and the prior is re-centred (see _polish).
 POLISH_BELOW_PX = 0.5
+
+#: Relative cost decrease for which a fit from the rest pose without neighbouring keys
+#: takes another branch (:func:`_branch_search`), and the refit iterations it spends.
+BRANCH_GAIN = 0.02
+BRANCH_ITER = 30
 
 #: Fewest targets a fit from the rest pose needs.
 MIN_TARGETS_FROM_REST = 4
@@ -256,6 +261,11 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
             if best is None or c < best[1]:
                 best = (one, c, ok, ref_b)
         st, cost_best, converged, ref = best
+        if flips == "auto" and nbd is None:        # no neighbours: the branches that fit best
+            st, cost_best, converged, n_it = _branch_search(model, camera, tg, w, lim, ref, st, cost_best,
+                                                            converged, prior, loss, loss_scale_px, pins,
+                                                            max_iter, tol)
+            iterations += n_it
         root_near = None
     else:
         pose0 = _setup.check_pose(model, init)
@@ -304,6 +314,51 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
     st, cost, n_polish, conv = _polish(factory, st, cost, conv, max_iter, tol)
     n += n_polish
     return st, float(cost[0]), n, bool(conv[0])
+
+
+def _branch_search(model, camera, tg, w, lim, ref, st, cost, converged, prior, loss, scale, pins,
+                   max_iter, tol, rounds: int = 2):
+    """Without neighbouring keys, the image and the limits are all that decide a branch:
+    flip each targeted limb in turn (not the pinned ones), put the flipped pose's angles
+    back inside the limits, refit all of them at once, and keep the best when its cost is
+    lower (by :data:`BRANCH_GAIN`); up to ``rounds`` times.  The ranking of
+    :func:`~humocap.fit.depth.choose_flips` keeps a raw flip's limit violation in its
+    score: a limb whose mirror lies beyond the limits is not tried *within* them there."""
+    def factory(start):
+        return _setup.build_problem(model, camera, tg, w, lim, ref, start, prior=prior, loss=loss, scale_px=scale)
+
+    n = 0
+    targeted = set(tg.idx.tolist())
+    for _ in range(rounds):
+        cands = []
+        for j, p in limbs(model):
+            if p not in targeted or j in pins:
+                continue
+            try:
+                raw, _ = flip_state(model, camera, st, j)
+            except HumocapError:
+                continue
+            e = raw.e.copy()
+            e[:, 1:] = np.clip(e[:, 1:], lim[1:, :, 0], lim[1:, :, 1])
+            cands.append(State(raw.t, raw.q, e))
+        if not cands:
+            break
+        batch = State(np.concatenate([c.t for c in cands]), np.concatenate([c.q for c in cands]),
+                      np.concatenate([c.e for c in cands]))
+        fit, c_fit, it, _ = solve(factory(batch), batch, max_iter=BRANCH_ITER)
+        n += int(it.max())
+        b = int(np.argmin(c_fit))
+        if not c_fit[b] < cost * (1.0 - BRANCH_GAIN):
+            break
+        one = State(fit.t[b:b + 1], fit.q[b:b + 1], fit.e[b:b + 1])
+        one, c_new, it, conv = solve(factory(one), one, max_iter=max_iter, tol=tol)
+        n += int(it.sum())
+        one, c_new, n_polish, conv = _polish(factory, one, c_new, conv, max_iter, tol)
+        n += n_polish
+        if not c_new[0] < cost:
+            break
+        st, cost, converged = one, float(c_new[0]), bool(conv[0])
+    return st, cost, converged, n
 
 
 def _polish(factory, st, cost, conv, max_iter, tol, rounds: int = 1):
