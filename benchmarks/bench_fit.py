@@ -29,7 +29,11 @@ one target (``l_wrist``) moved 15 px; median over rounds, against
 ``scipy.optimize.least_squares`` (trf, numerical Jacobian) on the same cost (squared
 pixels plus the same prior, same parametrisation), interleaved.
 
-Run:  PYTHONPATH=. python benchmarks/bench_fit.py [--quick] [--frames N] [--write]
+The drag update and forward kinematics of 1400 frames are timed in child processes,
+alternating with ``--baseline DIR`` (another checkout, e.g. main's before a change) so
+that a ratio under the same load is known.
+
+Run:  PYTHONPATH=. python benchmarks/bench_fit.py [--quick] [--frames N] [--baseline DIR] [--write]
 """
 
 from __future__ import annotations
@@ -197,6 +201,74 @@ def oracle(n_frames: int, seed: int = 7):
     return rows, ranking, widened
 
 
+#: The drag update and forward kinematics, timed in a child process (so that another
+#: checkout of humocap, e.g. main's before a change, runs the same code side by side):
+#: argv = rounds; prints JSON {"drag": [s...], "fk": [s...], "drag_cpu", "fk_cpu" (the process's CPU
+#: seconds of each call: what the load does not inflate), "rms": px, "iterations": n}.
+TIMING_SCRIPT = r"""
+import json, sys, time
+import numpy as np
+import humocap
+from humocap import forward_kinematics
+from humocap.camera import Camera
+from humocap.fit import fit_pose
+rounds = int(sys.argv[1])
+sk = humocap.Skeleton.humanoid()
+cam = Camera.default(1920, 1080)
+pose = humocap.Pose.rest(sk).with_joint(sk, "l_elbow", [-60, 0, 0], degrees=True) \
+    .with_joint(sk, "r_shoulder", [-30, 0, -20], degrees=True)
+_, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
+uv = cam.project(sk.point_positions(tf))
+base = fit_pose(sk, cam, uv, init=pose, flips="keep")
+moved = uv.copy()
+moved[sk.index("l_wrist")] += [15.0, -10.0]
+rng = np.random.default_rng(3)
+q = rng.normal(size=(1400, len(sk), 4))
+q /= np.linalg.norm(q, axis=-1, keepdims=True)
+root = rng.normal(size=(1400, 3))
+drag, fk, drag_cpu, fk_cpu = [], [], [], []
+r = fit_pose(sk, cam, moved, init=base.pose, flips="keep", tol=1e-3)      # warm: first calls build caches
+forward_kinematics(sk, root, q)
+for _ in range(rounds):
+    t, c = time.perf_counter(), time.process_time()
+    r = fit_pose(sk, cam, moved, init=base.pose, flips="keep", tol=1e-3)
+    drag.append(time.perf_counter() - t)
+    drag_cpu.append(time.process_time() - c)
+for _ in range(rounds):
+    t, c = time.perf_counter(), time.process_time()
+    forward_kinematics(sk, root, q)
+    fk.append(time.perf_counter() - t)
+    fk_cpu.append(time.process_time() - c)
+print(json.dumps({"drag": drag, "fk": fk, "drag_cpu": drag_cpu, "fk_cpu": fk_cpu, "rms": r.rms_px,
+                  "iterations": r.iterations}))
+"""
+
+
+def side_by_side(baseline: str | None, rounds: int, blocks: int = 4):
+    """Drag-update and FK timings of this checkout and of ``baseline`` (a directory to put
+    on PYTHONPATH, or None), in alternating child processes: ``blocks`` runs of ``rounds``
+    each, so both see the same load."""
+    import json
+    import os
+    import subprocess
+    here = str(Path(__file__).resolve().parents[1])
+    runs = {"ours": [], "baseline": []}
+    for _ in range(blocks):
+        for label, path in (("ours", here), ("baseline", baseline)):
+            if path is None:
+                continue
+            env = dict(os.environ, PYTHONPATH=path)
+            out = subprocess.run([sys.executable, "-c", TIMING_SCRIPT, str(rounds)], env=env, check=True,
+                                 capture_output=True, text=True, cwd=path).stdout
+            runs[label].append(json.loads(out.strip().splitlines()[-1]))
+    merged = {}
+    for label, rs in runs.items():
+        if rs:
+            merged[label] = {k: np.concatenate([r[k] for r in rs]) for k in ("drag", "fk", "drag_cpu", "fk_cpu")}
+            merged[label].update(rms=rs[-1]["rms"], iterations=rs[-1]["iterations"])
+    return merged
+
+
 def drag_speed(rounds: int):
     sk = humocap.Skeleton.humanoid()
     cam = Camera.default(1920, 1080)
@@ -296,28 +368,63 @@ def main() -> None:
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--skip-oracle", action="store_true")
     ap.add_argument("--frames", type=int, default=20, help="oracle frames per clip (--quick: 3)")
+    ap.add_argument("--baseline", default=None,
+                    help="another humocap checkout (a directory for PYTHONPATH, e.g. /work/main) whose drag "
+                         "update and forward kinematics are timed side by side with this one")
     args = ap.parse_args()
     failed: list[str] = []
     load = open("/proc/loadavg").read().split()[0]
     body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}; "
             f"load average {load} at the start (a shared machine: timings scale with it)", ""]
-    ours, theirs, r_ours, rms_theirs, nfev = drag_speed(8 if args.quick else 40)
-    med = np.median(ours) * 1000
-    body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3)", "",
-             "| solver | median ms | p90 ms | RMS px |", "|---|---|---|---|",
-             f"| `fit_pose` (LM, analytic Jacobian) | {med:.1f} | {np.percentile(ours, 90) * 1000:.1f} | "
-             f"{r_ours.rms_px:.2f} |",
-             f"| scipy `least_squares` (trf, numeric Jacobian, {nfev} evaluations) | {np.median(theirs) * 1000:.1f} | "
-             f"{np.percentile(theirs, 90) * 1000:.1f} | {rms_theirs:.2f} |", "",
-             f"ratio scipy / ours: {np.median(theirs) / np.median(ours):.1f}×; target ≤ 20 ms median (goal 10 ms): "
-             f"{'PASS' if med <= 20 else 'FAIL'}", ""]
+    timing = side_by_side(args.baseline, 10 if args.quick else 20, blocks=2 if args.quick else 4)
+    ours, theirs, r_ours, rms_theirs, nfev = drag_speed(2 if args.quick else 5)
+    load_after = open("/proc/loadavg").read().split()[0]
+    mine = timing["ours"]
+    med = np.median(mine["drag"]) * 1000
+    base = timing.get("baseline")
+    body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3) and "
+             "**forward kinematics** of 1400 frames (`humocap.forward_kinematics`, positions and transforms); "
+             f"this checkout{' and the baseline `' + args.baseline + '`' if base else ''} timed in alternating "
+             f"child processes ({len(mine['drag'])} rounds each), load average {load} before, {load_after} after", "",
+             "| contender | median ms | p90 ms | CPU median ms | RMS px | iterations |", "|---|---|---|---|---|---|"]
+
+    def row(label, t):
+        return (f"| {label} | {np.median(t['drag']) * 1000:.1f} | {np.percentile(t['drag'], 90) * 1000:.1f} | "
+                f"{np.median(t['drag_cpu']) * 1000:.1f} | {t['rms']:.2f} | {t['iterations']} |")
+
+    body.append(row("drag: `fit_pose` (LM, analytic Jacobian), this checkout", mine))
+    if base:
+        body.append(row("drag: `fit_pose`, baseline", base))
+    body.append(f"| drag: scipy `least_squares` (trf, numeric Jacobian, {nfev} evaluations; {len(theirs)} rounds "
+                f"in this process) | {np.median(theirs) * 1000:.1f} | {np.percentile(theirs, 90) * 1000:.1f} | | "
+                f"{rms_theirs:.2f} | |")
+    for label, t in (("this checkout", mine), ("baseline", base)):
+        if t:
+            body.append(f"| forward kinematics, 1400 frames, {label} | {np.median(t['fk']) * 1000:.2f} | "
+                        f"{np.percentile(t['fk'], 90) * 1000:.2f} | {np.median(t['fk_cpu']) * 1000:.2f} | | |")
+    body.append("")
+    fk_med = np.median(mine["fk"]) * 1000
+    lines = [f"drag update median {med:.1f} ms: target ≤ 20 ms (goal 10 ms): {'PASS' if med <= 20 else 'FAIL'}"
+             + (f"; baseline / this checkout {np.median(base['drag']) / np.median(mine['drag']):.2f}× "
+                f"(CPU {np.median(base['drag_cpu']) / np.median(mine['drag_cpu']):.2f}×)" if base else "")
+             + f"; scipy / this checkout {np.median(theirs) / np.median(mine['drag']):.0f}×",
+             f"forward kinematics, 1400 frames: median {fk_med:.2f} ms (CPU {np.median(mine['fk_cpu']) * 1000:.2f} ms)"
+             + (f"; baseline / this checkout {np.median(base['fk']) / np.median(mine['fk']):.2f}× "
+                f"(CPU {np.median(base['fk_cpu']) / np.median(mine['fk_cpu']):.2f}×)" if base else "")
+             + f": target ≤ 2 ms: {'PASS' if fk_med <= 2 else 'FAIL'}"]
+    body += ["- " + x for x in lines] + [""]
     if med > 20:
         failed.append(f"drag update median {med:.1f} ms > 20 ms")
+    if fk_med > 2:
+        failed.append(f"forward kinematics of 1400 frames: median {fk_med:.2f} ms > 2 ms")
     mp, cc = real_frames(args.quick)
     body += real_tables(mp, cc, failed)
     if not args.skip_oracle:
+        t0 = time.perf_counter()
         rows, ranking, widened = oracle(3 if args.quick else args.frames)
         body += oracle_tables(rows, ranking, widened, failed)
+        body += [f"Oracle run time: {(time.perf_counter() - t0) / 60:.1f} min (load average "
+                 f"{open('/proc/loadavg').read().split()[0]} at its end).", ""]
     publish("## Assisted posing: 2D-target fit (bench_fit.py)", body, failed, args.write)
 
 
