@@ -239,8 +239,19 @@ for _ in range(rounds):
     forward_kinematics(sk, root, q)
     fk.append(time.perf_counter() - t)
     fk_cpu.append(time.process_time() - c)
-print(json.dumps({"drag": drag, "fk": fk, "drag_cpu": drag_cpu, "fk_cpu": fk_cpu, "rms": r.rms_px,
-                  "iterations": r.iterations}))
+session = []
+try:
+    from humocap.fit import DragFit        # the reusable drag solver (not in older checkouts)
+except ImportError:
+    DragFit = None
+if DragFit is not None:
+    for _ in range(rounds):
+        d = DragFit(sk, cam, uv, init=base.pose)
+        t = time.perf_counter()
+        d.move("l_wrist", moved[sk.index("l_wrist")])
+        session.append(time.perf_counter() - t)
+print(json.dumps({"drag": drag, "fk": fk, "drag_cpu": drag_cpu, "fk_cpu": fk_cpu, "session": session,
+                  "rms": r.rms_px, "iterations": r.iterations}))
 """
 
 
@@ -264,7 +275,8 @@ def side_by_side(baseline: str | None, rounds: int, blocks: int = 4):
     merged = {}
     for label, rs in runs.items():
         if rs:
-            merged[label] = {k: np.concatenate([r[k] for r in rs]) for k in ("drag", "fk", "drag_cpu", "fk_cpu")}
+            merged[label] = {k: np.concatenate([r.get(k, []) for r in rs])
+                             for k in ("drag", "fk", "drag_cpu", "fk_cpu", "session")}
             merged[label].update(rms=rs[-1]["rms"], iterations=rs[-1]["iterations"])
     return merged
 
@@ -395,6 +407,10 @@ def main() -> None:
     body.append(row("drag: `fit_pose` (LM, analytic Jacobian), this checkout", mine))
     if base:
         body.append(row("drag: `fit_pose`, baseline", base))
+    if len(mine["session"]):
+        body.append(f"| drag: `DragFit.move` (the same update, problem kept between moves), this checkout | "
+                    f"{np.median(mine['session']) * 1000:.1f} | {np.percentile(mine['session'], 90) * 1000:.1f} | | "
+                    f"{mine['rms']:.2f} | |")
     body.append(f"| drag: scipy `least_squares` (trf, numeric Jacobian, {nfev} evaluations; {len(theirs)} rounds "
                 f"in this process) | {np.median(theirs) * 1000:.1f} | {np.percentile(theirs, 90) * 1000:.1f} | | "
                 f"{rms_theirs:.2f} | |")

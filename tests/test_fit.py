@@ -353,3 +353,32 @@ def test_a_flip_that_does_not_exist_exactly_is_refused_or_approximated():
         flip(pose, "r_hip", SK, cam)
     near = flip(pose, "r_hip", SK, cam, exact=False)
     assert branch(SK, cam, near, "r_hip") != branch(SK, cam, pose, "r_hip")
+
+
+# ---------------------------------------------------------------------------- DragFit
+def test_a_drag_fit_follows_the_pointer_like_fit_pose_and_names_bad_points():
+    from humocap.fit import DragFit
+    key = posed(**ARMS_BENT)
+    uv = pixels(key)
+    wrist = SK.point_index("l_wrist")
+    drag = DragFit(SK, CAM, uv, init=key)
+    moved = uv.copy()
+    moved[wrist] += [12.0, -8.0]
+    one = drag.move("l_wrist", moved[wrist])
+    ref = fit_pose(SK, CAM, moved, init=key, flips="keep", tol=1e-3)
+    assert one.rms_px == pytest.approx(ref.rms_px, abs=1e-9)      # the first move is fit_pose's update
+    np.testing.assert_allclose(points(one.pose), points(ref.pose), atol=1e-9)
+    for k in range(1, 6):                                          # a path of moves: warm starts
+        last = drag.move("l_wrist", uv[wrist] + np.array([12.0, -8.0]) * (1 + k / 5))
+    assert last.residual("l_wrist") < 2.0
+    assert drag.targets["l_wrist"] == pytest.approx(tuple(uv[wrist] + [24.0, -16.0]))
+    assert last.branches == ref.branches
+    head = SK.point_index("skull_vertex_pt")
+    added = drag.move("skull_vertex_pt", uv[head] + [2.0, 0.0])   # a point without a target gets one
+    assert np.isfinite(added.residual("skull_vertex_pt")) and added.residual("skull_vertex_pt") < 2.0
+    with pytest.raises(HumocapError, match="unknown joint or site 'nose'"):
+        drag.move("nose", (10.0, 10.0))
+    with pytest.raises(HumocapError, match="outside"):
+        drag.move("l_wrist", (-50.0, 10.0))
+    with pytest.raises(HumocapError, match="init"):
+        DragFit(SK, CAM, uv, init="rest")

@@ -119,7 +119,7 @@ def test_the_landmark_maps_name_points_of_the_humanoid():
 def test_street_clip_frames_fit_the_mediapipe_landmarks(shared_data):
     data = json.loads((shared_data / "video" / "openpose_examples_media_video_mediapipe.json").read_text())
     cam = Camera.default(1280, 720)
-    for f in (0, 96, 193):
+    for f in (0, 96, 139, 193):     # 139: the right foot needs a branch the raw mirror puts beyond the limits
         tg = targets_from_mediapipe(data["landmark_names"], data["frames"][f], camera=cam)
         assert len(tg) >= 14
         r = fit_pose(SK, cam, tg)

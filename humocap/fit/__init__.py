@@ -4,7 +4,8 @@ One job: the math of issue 10's solver, in numpy and scipy only (no video, rende
 widget code).  The pieces:
 
 * :func:`fit_pose` / :class:`PoseFit` (:mod:`humocap.fit.solve`): robust, bounded
-  Levenberg–Marquardt over root translation, root rotation and joint rotations.
+  Levenberg–Marquardt over root translation, root rotation and joint rotations;
+  :class:`DragFit`, the same fit kept between the pointer moves of one drag.
 * :func:`depth_alternatives`, :func:`flip`, :func:`branch` (:mod:`humocap.fit.depth`):
   the mirror solutions of limbs that project to the same pixels, ranked.
 * :data:`ANATOMICAL_LIMITS_DEG`, :func:`anatomical_limits` (:mod:`humocap.fit.limits`):
@@ -17,7 +18,7 @@ Conventions: pixels as :mod:`humocap.camera`; skeleton and poses as
 
 from .depth import DepthAlternative, branch, depth_alternatives, flip
 from .limits import ANATOMICAL_LIMITS_DEG, LIMIT_SOURCES, anatomical_limits
-from .solve import PoseFit, fit_pose
+from .solve import DragFit, PoseFit, fit_pose
 
-__all__ = ["fit_pose", "PoseFit", "depth_alternatives", "DepthAlternative", "flip", "branch",
+__all__ = ["fit_pose", "PoseFit", "DragFit", "depth_alternatives", "DepthAlternative", "flip", "branch",
            "ANATOMICAL_LIMITS_DEG", "LIMIT_SOURCES", "anatomical_limits"]

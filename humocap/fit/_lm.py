@@ -11,7 +11,9 @@ squared loss ``s²/2``, Huber (``s²/2`` up to ``scale``, then linear) or Cauchy
 (``scale²/2 · log(1 + s²/scale²)``), solved by iteratively reweighted Gauss–Newton steps
 damped by Marquardt's ``μ · diag(H)``.  Box limits: an angle at its bound whose step would
 leave the box is held there for that step (an active set), the rest of the step is
-re-solved, and the result is clipped into the box.  Everything trusts its input.
+re-solved, and the result is clipped into the box.  A trial step costs one evaluation
+without derivatives (:func:`residuals`); the normal equations (:func:`normal_equations`)
+are formed only where the step is taken.  Everything trusts its input.
 """
 
 from __future__ import annotations

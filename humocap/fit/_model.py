@@ -13,11 +13,20 @@ Parametrisation (see :mod:`humocap.fit.solve`):
   sliders' numbers, so that box limits are per Euler angle.  Row 0 (the root) is unused.
 
 The parameter vector of one pose is ``[t (3), w (3), e[1:] (3 (J - 1))]``; column
-``6 + 3 (j - 1) + k`` is angle ``k`` of joint ``j``.  Derivatives: a point X moved by
-joint j's angle k turns about the world axis ``A_jk`` through the joint's centre, so
-``dX/de_jk = A_jk × (X - P_j)``; ``dX/dw = -[X - t]×``; ``dX/dt = I``; and the pinhole
-``u = f x/z + cx`` gives ``du/dX = f/z (r0 - x/z r2)`` with ``r0, r2`` rows of the camera
-rotation.  Everything trusts its input (checked by the public functions).
+``6 + 3 (j - 1) + k`` is angle ``k`` of joint ``j`` (columns 3–5, ``w``, are the root's
+three "angles" about the world axes).
+
+The solver's kernel works in the **camera frame**: :meth:`Model.frames` composes 4×4
+transforms from the camera's world-to-camera transform down the tree (one product per
+tree level), so the points come out in camera coordinates.  Derivatives: a point X
+moved by joint j's angle k turns about the axis ``a = A_jk`` (:meth:`Model.axes`)
+through the joint's centre ``P_j``; with ``g`` a row of the pinhole's ``du/dX``
+(``u = f x/z + cx``: ``g_u = f/z (1, 0, -x/z)``) and ``m = X × g``, the pixel moves by
+``g · (a × (X - P_j)) = m · a + g · (P_j × a)``, and by ``g · R_c`` for the translation.
+So the whole Jacobian is one product ``[g | m] (2 n, 6) @ Q (6, N)`` masked to the
+joints that move each point (:meth:`Model.pixel_jacobian`).  :meth:`Model.fk` and
+:meth:`Model.points` give the same in the world frame for the rest of the package.
+Everything trusts its input (checked by the public functions).
 """
 
 from __future__ import annotations

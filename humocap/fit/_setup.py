@@ -22,7 +22,7 @@ from ._lm import LOSSES, Problem, State
 from ._model import Model, model_for
 from .limits import anatomical_limits
 
-__all__ = ["check_skeleton", "check_camera", "check_targets", "check_weights", "check_limits",
+__all__ = ["check_skeleton", "check_camera", "check_uv", "check_targets", "check_weights", "check_limits",
            "check_pose", "state_from_pose", "pose_from_state", "build_problem", "Targets"]
 
 
@@ -48,7 +48,7 @@ def check_camera(camera) -> Camera:
     return camera
 
 
-def _check_uv(name: str, value, camera: Camera, field: str) -> np.ndarray:
+def check_uv(name: str, value, camera: Camera, field: str) -> np.ndarray:
     """(2,) finite pixels inside the image."""
     try:
         uv = np.asarray(value, dtype=float)
@@ -67,7 +67,7 @@ def _check_uv(name: str, value, camera: Camera, field: str) -> np.ndarray:
 
 
 def _inside(camera: Camera, uv: np.ndarray) -> bool:
-    """Whether every row of ``uv`` (n, 2) is finite and inside the image (as :func:`_check_uv`)."""
+    """Whether every row of ``uv`` (n, 2) is finite and inside the image (as :func:`check_uv`)."""
     with np.errstate(invalid="ignore"):
         return bool(np.all((uv[:, 0] >= -0.5) & (uv[:, 0] <= camera.width - 0.5)
                            & (uv[:, 1] >= -0.5) & (uv[:, 1] <= camera.height - 0.5)))
@@ -92,7 +92,7 @@ def check_targets(model: Model, camera: Camera, targets, name: str = "targets") 
                 if key not in names:
                     raise HumocapError(f"{name}: unknown joint or site {key!r}; the points are "
                                        f"{', '.join(names)}")
-                rows.append(_check_uv(repr(key), value, camera, f"{name}[{key!r}]"))
+                rows.append(check_uv(repr(key), value, camera, f"{name}[{key!r}]"))
                 idx.append(names.index(key))
             uvs = np.asarray(rows, dtype=float).reshape(-1, 2)
     else:
@@ -109,7 +109,7 @@ def check_targets(model: Model, camera: Camera, targets, name: str = "targets") 
         uvs = arr[given]
         if not _inside(camera, uvs):
             for p in idx:
-                _check_uv(names[p], arr[p], camera, f"{name}[{p}]")
+                check_uv(names[p], arr[p], camera, f"{name}[{p}]")
     if not idx:
         raise HumocapError(f"{name}: no targets given (every point is missing)")
     order = np.argsort(idx)

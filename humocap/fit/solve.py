@@ -37,7 +37,7 @@ from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model, camera_base
 from .depth import branches_of_state, choose_flips, depth_alternatives, flip_state, limbs, neighbour_directions
 
-__all__ = ["PoseFit", "fit_pose", "TORSO", "START_HEADINGS_DEG"]
+__all__ = ["PoseFit", "fit_pose", "DragFit", "TORSO", "START_HEADINGS_DEG"]
 
 #: Points that hold the body's position and orientation: a fit from the rest pose needs
 #: two of them.
@@ -276,8 +276,21 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
         iterations += n_it
         root_near = ref.e[0, 0]
 
-    pose = _setup.pose_from_state(model, st, root_euler_near=root_near)
     pb = _setup.build_problem(model, camera, tg, w, lim, ref, st, prior=prior, loss=loss, scale_px=loss_scale_px)
+    out = _result(model, camera, tg, pb, st, bool(converged), iterations, root_near)
+    if alternatives:
+        alts = depth_alternatives(skeleton, camera, out.pose, targets, neighbours=neighbours,
+                                  init=init, weights=weights, limits=limits, prior=prior, loss=loss,
+                                  loss_scale_px=loss_scale_px)
+        out = PoseFit(out.pose, out.residuals_px, out.rms_px, out.converged, out.iterations, alts,
+                      out.branches, out.point_names, out.cost)
+    return out
+
+
+def _result(model: Model, camera: Camera, tg: _setup.Targets, pb, st: State, converged: bool, iterations: int,
+            root_near) -> PoseFit:
+    """The :class:`PoseFit` of state ``st`` (its cost under ``pb``), without alternatives."""
+    pose = _setup.pose_from_state(model, st, root_euler_near=root_near)
     cost, uv, _, _ = evaluate(pb, st, jacobian=False)
     res = np.full(model.n_points, np.nan)
     res[tg.idx] = np.linalg.norm(uv[0] - tg.uv, axis=-1)
@@ -286,12 +299,88 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
     targeted = set(tg.idx.tolist())
     ends = dict(limbs(model))
     br = {names[j]: b for j, b in branches_of_state(model, camera, st).items() if ends[j] in targeted}
-    alts = {}
-    if alternatives:
-        alts = depth_alternatives(skeleton, camera, pose, targets, neighbours=neighbours,
-                                  init=init, weights=weights, limits=limits, prior=prior, loss=loss,
-                                  loss_scale_px=loss_scale_px)
-    return PoseFit(pose, res, rms, bool(converged), iterations, alts, br, model.point_names, float(cost[0]))
+    return PoseFit(pose, res, rms, converged, iterations, {}, br, model.point_names, float(cost[0]))
+
+
+class DragFit:
+    """The fit of one drag, kept between pointer moves: :meth:`move` is the update.
+
+    ``DragFit(skeleton, camera, targets, init=key_pose, ...)`` checks the targets, the
+    limits and the pose once and keeps the solver's problem; each :meth:`move` changes
+    one point's target and refits from the previous move's result (a warm start: the
+    pose follows the pointer continuously), with the prior still towards ``init`` and
+    the depth branches of the start kept (as ``fit_pose(..., flips="keep")``).  On
+    release, call :func:`fit_pose` with ``neighbours=`` and ``alternatives=True`` on
+    :attr:`targets` to rank the branches.
+
+    Parameters
+    ----------
+    skeleton, camera, targets, init, weights, limits, prior, loss, loss_scale_px
+        As for :func:`fit_pose`; ``init`` (the key's pose before the drag) is required.
+    tol, max_iter : float, int
+        The solver's relative cost decrease to stop at and its iteration limit per move
+        (defaults: an interactive update's).
+
+    Raises
+    ------
+    HumocapError
+        As :func:`fit_pose` for bad input; :meth:`move` for an unknown point or a pixel
+        outside the image.
+    """
+
+    def __init__(self, skeleton: Skeleton, camera: Camera, targets, *, init: Pose, weights=None,
+                 limits="anatomical", prior: float = 0.03, loss: str = "huber", loss_scale_px: float = 10.0,
+                 tol: float = 1e-3, max_iter: int = 100):
+        model = _setup.check_skeleton(skeleton)
+        camera = _setup.check_camera(camera)
+        self._tg = _setup.check_targets(model, camera, targets)
+        self._w = _setup.check_weights(model, self._tg, weights)
+        self._lim = _setup.check_limits(model, limits)
+        if not np.isfinite(prior) or prior <= 0:
+            raise HumocapError(f"prior: expected a weight > 0, got {prior!r}")
+        if not np.isfinite(loss_scale_px) or loss_scale_px <= 0:
+            raise HumocapError(f"loss_scale_px: expected a scale > 0 pixels, got {loss_scale_px!r}")
+        self._ref = _setup.state_from_pose(model, _setup.check_pose(model, init))
+        _check_in_front(model, camera, self._ref, self._tg)
+        self._model, self._camera = model, camera
+        self._opts = dict(prior=prior, loss=loss, scale_px=loss_scale_px)
+        self._pb = self._problem()
+        self._st = self._ref
+        self.tol, self.max_iter = float(tol), int(max_iter)
+
+    def _problem(self):
+        return _setup.build_problem(self._model, self._camera, self._tg, self._w, self._lim, self._ref,
+                                    self._ref, **self._opts)
+
+    @property
+    def targets(self) -> dict[str, tuple[float, float]]:
+        """The current targets, point name → (u, v)."""
+        return {n: (float(u), float(v)) for n, (u, v) in zip(self._tg.names, self._tg.uv)}
+
+    def move(self, point: str, uv) -> PoseFit:
+        """Set ``point``'s target (a joint or site; added if it had none) to ``uv`` pixels
+        and refit: the :class:`PoseFit` of the new pose."""
+        model = self._model
+        p = model.point_lookup.get(point) if isinstance(point, str) else None
+        if p is None:
+            raise HumocapError(f"point: unknown joint or site {point!r}; the points are "
+                               f"{', '.join(model.point_names)}")
+        value = _setup.check_uv(repr(point), uv, self._camera, f"move({point!r})")
+        tg = self._tg
+        hit = np.flatnonzero(tg.idx == p)
+        if len(hit):
+            new_uv = tg.uv.copy()
+            new_uv[hit[0]] = value
+            self._tg = _setup.Targets(tg.idx, new_uv, tg.names)
+            self._pb.targets = new_uv
+        else:                                      # a new target: the problem is rebuilt
+            self._tg = _setup.check_targets(model, self._camera, {**self.targets, point: tuple(value)})
+            self._w = np.append(self._w, 1.0)[np.argsort(np.append(tg.idx, p))]
+            self._pb = self._problem()
+        st, _, it, conv = solve(self._pb, self._st, max_iter=self.max_iter, tol=self.tol, mu0=1e-3)
+        self._st = st
+        return _result(model, self._camera, self._tg, self._pb, st, bool(conv[0]), int(it.sum()),
+                       self._ref.e[0, 0])
 
 
 def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins, nbd, max_iter, tol):
