@@ -255,7 +255,7 @@ print(json.dumps({"drag": drag, "fk": fk, "drag_cpu": drag_cpu, "fk_cpu": fk_cpu
 """
 
 
-def side_by_side(baseline: str | None, rounds: int, blocks: int = 4):
+def side_by_side(baseline: str | None, rounds: int, blocks: int = 12):
     """Drag-update and FK timings of this checkout and of ``baseline`` (a directory to put
     on PYTHONPATH, or None), in alternating child processes: ``blocks`` runs of ``rounds``
     each, so both see the same load."""
@@ -273,12 +273,21 @@ def side_by_side(baseline: str | None, rounds: int, blocks: int = 4):
                                  capture_output=True, text=True, cwd=path).stdout
             runs[label].append(json.loads(out.strip().splitlines()[-1]))
     merged = {}
+    if runs["baseline"]:                       # per pair of adjacent blocks: the load drifts between pairs
+        merged["pair_ratios"] = {k: np.array([np.median(b[k]) / np.median(o[k])
+                                              for o, b in zip(runs["ours"], runs["baseline"])])
+                                 for k in ("drag", "fk", "drag_cpu", "fk_cpu")}
     for label, rs in runs.items():
         if rs:
             merged[label] = {k: np.concatenate([r.get(k, []) for r in rs])
                              for k in ("drag", "fk", "drag_cpu", "fk_cpu", "session")}
             merged[label].update(rms=rs[-1]["rms"], iterations=rs[-1]["iterations"])
     return merged
+
+
+def _spread(r: np.ndarray) -> str:
+    """Median and range of per-block ratios."""
+    return f"median {np.median(r):.2f}×, {r.min():.2f}–{r.max():.2f}× over {len(r)} pairs"
 
 
 def drag_speed(rounds: int):
@@ -388,7 +397,7 @@ def main() -> None:
     load = open("/proc/loadavg").read().split()[0]
     body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}; "
             f"load average {load} at the start (a shared machine: timings scale with it)", ""]
-    timing = side_by_side(args.baseline, 10 if args.quick else 20, blocks=2 if args.quick else 4)
+    timing = side_by_side(args.baseline, 5 if args.quick else 8, blocks=2 if args.quick else 12)
     ours, theirs, r_ours, rms_theirs, nfev = drag_speed(2 if args.quick else 5)
     load_after = open("/proc/loadavg").read().split()[0]
     mine = timing["ours"]
@@ -397,7 +406,8 @@ def main() -> None:
     body += ["**Drag update** (warm start, one target moved 15 px, 28 targets, `flips=\"keep\"`, tol 1e-3) and "
              "**forward kinematics** of 1400 frames (`humocap.forward_kinematics`, positions and transforms); "
              f"this checkout{' and the baseline `' + args.baseline + '`' if base else ''} timed in alternating "
-             f"child processes ({len(mine['drag'])} rounds each), load average {load} before, {load_after} after", "",
+             f"child processes ({len(mine['drag'])} rounds each, in {len(timing['pair_ratios']['drag']) if base else 1}"
+             f" blocks), load average {load} before, {load_after} after", "",
              "| contender | median ms | p90 ms | CPU median ms | RMS px | iterations |", "|---|---|---|---|---|---|"]
 
     def row(label, t):
@@ -422,11 +432,13 @@ def main() -> None:
     fk_med = np.median(mine["fk"]) * 1000
     lines = [f"drag update median {med:.1f} ms: target ≤ 20 ms (goal 10 ms): {'PASS' if med <= 20 else 'FAIL'}"
              + (f"; baseline / this checkout {np.median(base['drag']) / np.median(mine['drag']):.2f}× "
-                f"(CPU {np.median(base['drag_cpu']) / np.median(mine['drag_cpu']):.2f}×)" if base else "")
+                f"(CPU {np.median(base['drag_cpu']) / np.median(mine['drag_cpu']):.2f}×; per pair of adjacent "
+                f"blocks {_spread(timing['pair_ratios']['drag'])})" if base else "")
              + f"; scipy / this checkout {np.median(theirs) / np.median(mine['drag']):.0f}×",
              f"forward kinematics, 1400 frames: median {fk_med:.2f} ms (CPU {np.median(mine['fk_cpu']) * 1000:.2f} ms)"
              + (f"; baseline / this checkout {np.median(base['fk']) / np.median(mine['fk']):.2f}× "
-                f"(CPU {np.median(base['fk_cpu']) / np.median(mine['fk_cpu']):.2f}×)" if base else "")
+                f"(CPU {np.median(base['fk_cpu']) / np.median(mine['fk_cpu']):.2f}×; per pair of adjacent "
+                f"blocks {_spread(timing['pair_ratios']['fk'])})" if base else "")
              + f": target ≤ 2 ms: {'PASS' if fk_med <= 2 else 'FAIL'}"]
     body += ["- " + x for x in lines] + [""]
     if med > 20:
