@@ -48,11 +48,12 @@ RESTART_PX = 3.0
 RESTART_TARGETS = 6
 
 
-@dataclass(frozen=True)
+@dataclass
 class _Drag:
     point: str
     frame: int
     start: Pose                     # the pose before the drag: the fit's start and prior
+    solver: fit.DragFit | None = None   # the moves' fit, its problem kept between pointer moves
 
 
 class AssistedPosing:
@@ -260,8 +261,10 @@ class AssistedPosing:
             uv_fit = {p: t.uv for p, t in self.targets.items() if t.pinned and p != name}
             uv_fit[name] = (u, v)
             if not final:
-                result = fit.fit_pose(self.skeleton, self.camera, uv_fit, init=d.start, flips="keep",
-                                      tol=DRAG_TOL, max_iter=DRAG_MAX_ITER)
+                if d.solver is None:        # the first move: checks and the solver's problem, once
+                    d.solver = fit.DragFit(self.skeleton, self.camera, uv_fit, init=d.start, tol=DRAG_TOL,
+                                           max_iter=DRAG_MAX_ITER)
+                result = d.solver.move(name, (u, v))
                 self.pose = result.pose
                 self._fit = (self._state(uv_fit), result)
                 return result

@@ -96,8 +96,8 @@ def test_each_drag_starts_from_the_pose_before_it(scene, monkeypatch):
     _, _, _, true_uv = scene
     s = new_session(scene)
     start = s.pose
-    seen = []
-    real = fit.fit_pose
+    seen, solvers = [], []
+    real, real_drag = fit.fit_pose, fit.DragFit
 
     def spy(*args, **kwargs):
         result = real(*args, **kwargs)
@@ -105,19 +105,31 @@ def test_each_drag_starts_from_the_pose_before_it(scene, monkeypatch):
                      result.pose))
         return result
 
+    class SpyDrag(real_drag):
+        def __init__(self, *args, **kwargs):
+            solvers.append((kwargs["init"], kwargs.get("tol")))
+            super().__init__(*args, **kwargs)
+
+        def move(self, point, uv):
+            result = super().move(point, uv)
+            seen.append(("move", point, result.pose))
+            return result
+
     monkeypatch.setattr(fit, "fit_pose", spy)
+    monkeypatch.setattr(fit, "DragFit", SpyDrag)
     drag_to(s, "r_knee", true_uv["r_knee"], steps=2)
-    assert [init is start for init, *_ in seen[:2]] == [True, True]       # every move: from the start
-    assert [(flips, tol) for _, flips, tol, _, _ in seen[:2]] == [("keep", 1e-3), ("keep", 1e-3)]
+    # the moves: one solver for the drag, held towards the pose before it, loose tolerance
+    assert len(solvers) == 1 and solvers[0][0] is start and solvers[0][1] == 1e-3
+    assert [m[:2] for m in seen[:2]] == [("move", "r_knee"), ("move", "r_knee")]
     init, flips, tol, neighbours, _ = seen[2]          # the release: from the last move's pose
-    assert init is seen[1][4] and flips == "auto" and tol is None
+    assert init is seen[1][2] and flips == "auto" and tol is None
     assert [n is s.keys[f] for n, f in zip(neighbours, (0, 59))] == [True, True]     # neighbours decide
     s.drag("l_knee", true_uv["l_knee"])
     s.set_joint("l_elbow", [-20, 0, 0], degrees=True)   # another edit ends the drag that was not released
     assert s.dragging is None
     edited = s.pose
     s.drag("l_knee", true_uv["l_knee"])
-    assert seen[-1][0] is edited                        # a new drag, from the edited pose
+    assert solvers[-1][0] is edited                     # a new drag, from the edited pose
 
 
 def test_undo_and_redo_step_over_whole_drags(scene):
