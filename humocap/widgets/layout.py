@@ -194,7 +194,7 @@ class EditorLayout:
         right = W.VBox([assist, W.HBox([self.method_picker, self.auto_key]), self.view_picker,
                         self.opacity, stage, self.joint_picker, self.groups,
                         W.HBox([find_keys, self.find_progress]), self.jump],
-                       layout=W.Layout(flex="0 1 380px", min_width="300px", max_height="calc(100vh - 120px)",
+                       layout=W.Layout(flex="0 1 470px", min_width="300px", max_height="calc(100vh - 120px)",
                                        overflow="auto", padding="0 4px"))
         for w in right.children:                  # a column with a height limit scrolls: never squeeze
             w.layout.flex = "0 0 auto"
