@@ -333,8 +333,11 @@ class AssistedPosing:
         if result.rms_px > RESTART_PX and len(uv) >= RESTART_TARGETS:
             # stuck in a local minimum that the user's start led into: also fit from the
             # default start (the rest pose at several headings) and keep the closer fit
-            fresh = fit.fit_pose(self.skeleton, self.camera, uv, neighbours=neighbours,
-                                 alternatives=True, pinned=pinned)
+            try:
+                fresh = fit.fit_pose(self.skeleton, self.camera, uv, neighbours=neighbours,
+                                     alternatives=True, pinned=pinned)
+            except HumocapError:                  # the default start cannot take these targets: keep the fit
+                return result
             if fresh.rms_px < result.rms_px:
                 result = fresh
         return result
