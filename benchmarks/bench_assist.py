@@ -94,7 +94,13 @@ from humocap import forward_kinematics  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
 from humocap.errors import GimbalLockWarning, HumocapError  # noqa: E402
 from humocap.fit import anatomical_limits, branch, fit_pose, flip  # noqa: E402
-from humocap.rotations import euler_from_quat, matrix_from_quat, quat_from_euler_per_joint, quat_from_matrix  # noqa: E402
+from humocap.rotations import (  # noqa: E402
+    euler_from_quat,
+    matrix_from_quat,
+    quat_from_euler,
+    quat_from_euler_per_joint,
+    quat_from_matrix,
+)
 
 HEADING = "## Assisted posing: scripted operator (bench_assist.py)"
 W, H = 1920, 1080
@@ -107,7 +113,7 @@ HANDLE_CAP = 40
 SLIDER_CAP = 200
 SLIDER_GRID = 17
 #: Keys per clip by default (from frame 0): the run fits in about 15 minutes here.
-DEFAULT_KEYS = 12
+DEFAULT_KEYS = 6
 ROOT_RANGE_M = 1.5
 #: Done-when figures of issue 10.
 TARGET_MEDIAN_ACTIONS = 8
@@ -199,7 +205,10 @@ class Judge:
 
     def of_points(self, X: np.ndarray):
         """RMS px (over all points) and MPJPE mm for points (B, P, 3)."""
-        uv = self.cam.project(X)
+        Xc = X @ self.cam.rotation.T + self.cam.translation
+        z = Xc[..., 2:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.where(z > 0, self.cam.focal * Xc[..., :2] / z + [self.cam.cx, self.cam.cy], np.nan)
         d2 = np.sum((uv - self.uv) ** 2, -1)
         rms = np.sqrt(np.mean(d2, -1))
         rms = np.where(np.isfinite(rms), rms, 1e6)             # a point behind the camera
@@ -336,6 +345,61 @@ def _measure(rms, mp):
     return (rms / ACCEPT_RMS_PX) ** 2 + (mp / ACCEPT_MPJPE_MM) ** 2
 
 
+class SliderEvaluator:
+    """The measure's two figures for every slider set alone to each of several values.
+
+    A slider moves one joint's local rotation (or the root's position): the points below
+    that joint turn rigidly about it, by ``D = W_parent R(e_new) W^T``, and the others stay,
+    so one forward kinematics of the current pose serves every slider and value (exactly
+    what a full forward kinematics per candidate gives, see ``--check``)."""
+
+    def __init__(self, sk, judge: Judge):
+        self.sk, self.judge = sk, judge
+        J = len(sk)
+        parents = np.asarray(sk.parents)
+        carrier = np.concatenate([np.arange(J), np.asarray(sk.site_joints, np.intp)])
+        below = np.zeros((J, len(carrier)), bool)        # below[j, p]: joint j moves point p
+        for p, c in enumerate(carrier):
+            while c >= 0:
+                below[c, p] = True
+                c = parents[c]
+        self.below, self.parents, self.J = below, parents, J
+        self.orders = sk.euler_orders
+
+    def prepare(self, t: np.ndarray, e: np.ndarray) -> None:
+        """Take the current pose: root position (3,), Euler angles (J, 3)."""
+        q = quat_from_euler_per_joint(e, self.orders)
+        P, tf = forward_kinematics(self.sk, t, q)
+        self.t, self.e, self.P, self.X, self.W = t, e, P, self.sk.point_positions(tf), tf[:, :3, :3]
+        jj = np.arange(3 * self.J) // 3
+        par = self.parents[jj]
+        self.Wp = np.where((par >= 0)[:, None, None], self.W[np.maximum(par, 0)], np.eye(3))
+        self.WjT = np.swapaxes(self.W[jj], -1, -2)
+        self.rel = self.X[None] - P[jj][:, None, :]            # (3J, P, 3)
+
+    def __call__(self, values: np.ndarray):
+        """(RMS, MPJPE), each (S, n), for slider values (S, n) from the prepared pose: 3 root
+        translation axes, then angle k of joint j at row 3 + 3 j + k."""
+        J, t, e, P, X = self.J, self.t, self.e, self.P, self.X
+        S, n = values.shape
+        out = np.broadcast_to(X, (S, n) + X.shape).copy()      # (S, n, P, 3)
+        for k in range(3):
+            out[k, :, :, k] += values[k][:, None] - t[k]
+        jj, kk = np.divmod(np.arange(3 * J), 3)
+        trip = np.broadcast_to(e[jj][:, None, :], (3 * J, n, 3)).copy()
+        trip[np.arange(3 * J), :, kk] = values[3:]
+        R = np.empty((3 * J, n, 3, 3))
+        for order in set(self.orders):
+            rows = np.flatnonzero(np.asarray(self.orders)[jj] == order)
+            R[rows] = matrix_from_quat(quat_from_euler(trip[rows], order))
+        D = self.Wp[:, None] @ R @ self.WjT[:, None]                             # (3J, n, 3, 3)
+        moved = P[jj][:, None, None, :] + self.rel[:, None] @ np.swapaxes(D, -1, -2)
+        mask = self.below[jj][:, None, :, None]
+        out[3:] = np.where(mask, moved, out[3:])
+        rms, mp = self.judge.of_points(out.reshape(S * n, -1, 3))
+        return rms.reshape(S, n), mp.reshape(S, n)
+
+
 def slider_operator(sk, judge: Judge, start, lim, clip: str, frame: int) -> KeyResult:
     t0 = time.perf_counter()
     out = KeyResult(clip, frame)
@@ -345,18 +409,10 @@ def slider_operator(sk, judge: Judge, start, lim, clip: str, frame: int) -> KeyR
     S = 3 + 3 * J                        # 3 translations, then (joint, angle) row-major
     K = SLIDER_GRID
 
-    def states(values: np.ndarray):
-        """Batch (S, n) of slider values → t (S n, 3), e (S n, J, 3), each slider alone set."""
-        n = values.shape[1]
-        tb = np.broadcast_to(t, (S, n, 3)).copy()
-        eb = np.broadcast_to(e, (S, n, J, 3)).copy()
-        tb[np.arange(3)[:, None], np.arange(n), np.arange(3)[:, None]] = values[:3]
-        jj, kk = np.divmod(np.arange(3 * J), 3)
-        eb[3 + np.arange(3 * J)[:, None], np.arange(n), jj[:, None], kk[:, None]] = values[3:]
-        return tb.reshape(-1, 3), eb.reshape(-1, J, 3)
+    ev = SliderEvaluator(sk, judge)
 
     def evaluate(values):
-        return _measure(*judge.of_state(*states(values))).reshape(values.shape)
+        return _measure(*ev(values))
 
     while True:
         rms, mp = (float(x[0]) for x in judge.of_state(t[None], e[None]))
@@ -368,6 +424,7 @@ def slider_operator(sk, judge: Judge, start, lim, clip: str, frame: int) -> KeyR
             out.capped = True
             break
         m0 = _measure(rms, mp)
+        ev.prepare(t, e)
         cur = np.concatenate([t, e.ravel()])
         lo = np.concatenate([t - ROOT_RANGE_M, e[0] - np.pi, np.minimum(lim[1:, :, 0].ravel(), e[1:].ravel())])
         hi = np.concatenate([t + ROOT_RANGE_M, e[0] + np.pi, np.maximum(lim[1:, :, 1].ravel(), e[1:].ravel())])
@@ -463,6 +520,7 @@ def figures(hand: list[KeyResult], slide: list[KeyResult]) -> dict:
          "h_capped": sum(k.capped for k in hand), "h_stuck": sum(k.stuck for k in hand),
          "h_met": _med([k.met_at if k.met_at >= 0 else HANDLE_CAP for k in hand]),
          "h_met_n": sum(k.met_at >= 0 for k in hand),
+         "h_later": _med([counted(k, HANDLE_CAP) for k in hand if k.frame > 0]),
          "h_s": _med([k.seconds for k in hand])}
     fit_t = [x for k in hand for x in k.fit_seconds]
     f["fit_med"] = _med(fit_t) * 1000
@@ -494,13 +552,14 @@ def tables(groups: dict[str, tuple[list, list]]) -> list[str]:
                 if s else "– | – | – | – | – |")
         out.append(row)
     out += ["", "Limits aside, and on the keys both operators accepted; time (wall clock, this machine):", "",
-            "| clip | handles: median actions to RMS ≤ 3 px and MPJPE ≤ 30 mm (keys reached) | keys both accepted "
+            "| clip | handles: median actions without the first key | to RMS ≤ 3 px and MPJPE ≤ 30 mm "
+            "(keys reached) | keys both accepted "
             "| handles / sliders median there | ratio there | s per key: handles / sliders "
             "| `fit_pose` calls | ms per call: median / p90 |",
-            "|---|---|---|---|---|---|---|---|"]
+            "|---|---|---|---|---|---|---|---|---|"]
     for name, (h, s) in groups.items():
         f = figures(h, s)
-        row = f"| {name} | {f['h_met']:.0f} ({f['h_met_n']}) | "
+        row = f"| {name} | {f['h_later']:.0f} | {f['h_met']:.0f} ({f['h_met_n']}) | "
         row += (f"{f['both']} | {f['both_h']:.0f} / {f['both_s']:.0f} | {f['both_ratio']:.1f}× | "
                 f"{f['h_s']:.1f} / {f['s_s']:.1f} | " if s else f"– | – | – | {f['h_s']:.1f} / – | ")
         row += f"{f['fits']} | {f['fit_med']:.0f} / {f['fit_p90']:.0f} |"
