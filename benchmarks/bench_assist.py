@@ -113,7 +113,7 @@ HANDLE_CAP = 40
 SLIDER_CAP = 200
 SLIDER_GRID = 17
 #: Keys per clip by default (from frame 0): the run fits in about 15 minutes here.
-DEFAULT_KEYS = 6
+DEFAULT_KEYS = 5
 ROOT_RANGE_M = 1.5
 #: Done-when figures of issue 10.
 TARGET_MEDIAN_ACTIONS = 8
@@ -253,9 +253,14 @@ class KeyResult:
     dragged: list = field(default_factory=list)     # point names, in order
     fit_seconds: list = field(default_factory=list)
     errors: list = field(default_factory=list)
+    new_violations: list = field(default_factory=list)   # per action: (kind, angles it put beyond the limits)
     drag_log: list = field(default_factory=list)   # per drag: RMS before, after, root moved mm, others moved px
     worst_joint: str = ""                           # the joint farthest from the truth (3D)
     pose: object = None
+
+
+def _names(violations: list[str]) -> set[str]:
+    return {v.split()[0] for v in violations}
 
 
 def _worst_joint(sk, judge: Judge, pose) -> str:
@@ -302,6 +307,8 @@ def handle_operator(sk, cam, judge: Judge, start, prev_key, lim, rng, drop_noise
                 best = (gain, limb, flipped)
         if best is not None:
             out.actions += 1
+            new = _names(judge.violations(best[2].euler_angles(sk))) - _names(bad)
+            out.new_violations.append(("flip", sorted(new)))
             pose = best[2]
             pins[best[1]] = truth_branch[best[1]]  # the editor pins a flipped limb's branch
             out.flips += 1
@@ -325,6 +332,8 @@ def handle_operator(sk, cam, judge: Judge, start, prev_key, lim, rng, drop_noise
             out.fit_seconds.append(time.perf_counter() - t)
             continue
         out.fit_seconds.append(time.perf_counter() - t)
+        new = _names(judge.violations(fit.pose.euler_angles(sk))) - _names(bad)
+        out.new_violations.append(("drag", sorted(new)))
         moved = np.delete(np.arange(P), np.flatnonzero(~np.isnan(targets[:, 0])))   # points without a target
         before = cam.project(world_points(sk, pose)[moved])
         after = cam.project(world_points(sk, fit.pose)[moved])
@@ -487,7 +496,7 @@ def run_clip(path: Path, rng, args, log) -> tuple[list[KeyResult], list[KeyResul
         if i == 0:
             start_h = start_s = placed_rest(sk, cam, tp, judge.uv)
         else:
-            start_h, start_s = prev_h.pose, prev_s.pose
+            start_h, start_s = prev_h.pose, (prev_s.pose if prev_s is not None else None)
         h = handle_operator(sk, cam, judge, start_h, prev_h.pose if prev_h else None, lim, rng,
                             args.drop_noise, path.stem, int(f))
         s = slider_operator(sk, judge, start_s, lim, path.stem, int(f)) if not args.no_sliders else None
@@ -609,6 +618,16 @@ def diagnose(hand: list[KeyResult]) -> list[str]:
                    f"{np.percentile(log[:, 2], 90):.0f} mm) and the points without a target by "
                    f"{np.median(log[:, 3]):.1f} px (median over the drags of their median; p90 "
                    f"{np.percentile(log[:, 3], 90):.1f} px).")
+    for kind, what in (("flip", "operator's flips (`flip`)"), ("drag", "fits after a drag (`fit_pose`)")):
+        acts = [v for k in hand for knd, v in k.new_violations if knd == kind]
+        bad = collections.Counter(a for v in acts for a in v)
+        if acts:
+            out.append(f"- The {what} that put an angle beyond the limits: {sum(bool(v) for v in acts)} of "
+                       f"{len(acts)}" + (": " + ", ".join(f"{a} ({n})" for a, n in bad.most_common(6)) if bad else "")
+                       + ".")
+    limits_only = [k for k in hand if not k.accepted and k.rms <= ACCEPT_RMS_PX and k.mpjpe <= ACCEPT_MPJPE_MM]
+    if limits_only:
+        out.append(f"- Keys that met RMS and MPJPE but ended with an angle beyond the limits: {len(limits_only)}.")
     errs = [e for k in hand for e in k.errors]
     if errs:
         out.append(f"- `fit_pose` raised on {len(errs)} drags, e.g. {errs[0]}")
