@@ -495,10 +495,12 @@ def run_clip(path: Path, rng, args, log) -> tuple[list[KeyResult], list[KeyResul
         judge = Judge(sk, cam, tp, pts[i], lim)
         if i == 0:
             start_h = start_s = placed_rest(sk, cam, tp, judge.uv)
+        elif args.from_truth:                      # a diagnosis: as if the previous key were posed exactly
+            start_h = start_s = truths[i - 1]
         else:
             start_h, start_s = prev_h.pose, (prev_s.pose if prev_s is not None else None)
-        h = handle_operator(sk, cam, judge, start_h, prev_h.pose if prev_h else None, lim, rng,
-                            args.drop_noise, path.stem, int(f))
+        h = handle_operator(sk, cam, judge, start_h, (truths[i - 1] if args.from_truth else prev_h.pose)
+                            if i else None, lim, rng, args.drop_noise, path.stem, int(f))
         s = slider_operator(sk, judge, start_s, lim, path.stem, int(f)) if not args.no_sliders else None
         hand.append(h)
         prev_h = h
@@ -652,6 +654,10 @@ def main() -> None:
                     help=f"keys per clip, from frame 0 (default {DEFAULT_KEYS}; 0: all)")
     ap.add_argument("--drop-noise", type=float, default=0.0, help="σ px of each handle drop (default 0)")
     ap.add_argument("--no-sliders", action="store_true", help="the handle operator only")
+    ap.add_argument("--from-truth", action="store_true",
+                    help="a diagnosis: each key after the first starts from (and has as its neighbour) the "
+                         "previous key's truth instead of the operator's own pose, so that one failed key "
+                         "does not spoil the next")
     ap.add_argument("--seed", type=int, default=10)
     ap.add_argument("--write", action="store_true")
     args = ap.parse_args()
