@@ -481,7 +481,8 @@ def slider_operator(sk, judge: Judge, start, lim, clip: str, frame: int) -> KeyR
 def run_clip(path: Path, rng, args, log) -> tuple[list[KeyResult], list[KeyResult], dict]:
     motion = retargeted(path)
     sk = motion.skeleton
-    frames = np.arange(0, len(motion), KEY_EVERY)
+    every = max(1, int(round(args.key_seconds * motion.fps))) if args.key_seconds else KEY_EVERY
+    frames = np.arange(0, len(motion), every)
     if args.max_keys:
         frames = frames[:args.max_keys]
     truths = [truth_pose(motion, f) for f in frames]
@@ -516,6 +517,11 @@ def run_clip(path: Path, rng, args, log) -> tuple[list[KeyResult], list[KeyResul
 
 def _med(xs):
     return float(np.median(xs)) if len(xs) else float("nan")
+
+
+def _n(x: float, spec: str = ".0f", unit: str = "") -> str:
+    """A figure, or a dash where there is none (NaN)."""
+    return "–" if not np.isfinite(x) else f"{x:{spec}}{unit}"
 
 
 def counted(k: KeyResult, cap: int) -> int:
@@ -559,7 +565,7 @@ def tables(groups: dict[str, tuple[list, list]]) -> list[str]:
         f = figures(h, s)
         row = (f"| {name} | {f['keys']} | {f['h_med']:.0f} | {f['h_p90']:.0f} | {f['h_ok']} | {f['h_flips']} | "
                f"{f['h_stuck']} | {f['h_capped']} | ")
-        row += (f"{f['s_med']:.0f} | {f['s_ok']} | {f['s_capped']} | {f['s_stalled']} | {f['ratio']:.1f}× |"
+        row += (f"{f['s_med']:.0f} | {f['s_ok']} | {f['s_capped']} | {f['s_stalled']} | {_n(f['ratio'], '.1f', '×')} |"
                 if s else "– | – | – | – | – |")
         out.append(row)
     out += ["", "Limits aside, and on the keys both operators accepted; time (wall clock, this machine):", "",
@@ -570,10 +576,10 @@ def tables(groups: dict[str, tuple[list, list]]) -> list[str]:
             "|---|---|---|---|---|---|---|---|---|"]
     for name, (h, s) in groups.items():
         f = figures(h, s)
-        row = f"| {name} | {f['h_later']:.0f} | {f['h_met']:.0f} ({f['h_met_n']}) | "
-        row += (f"{f['both']} | {f['both_h']:.0f} / {f['both_s']:.0f} | {f['both_ratio']:.1f}× | "
+        row = f"| {name} | {_n(f['h_later'])} | {f['h_met']:.0f} ({f['h_met_n']}) | "
+        row += (f"{f['both']} | {_n(f['both_h'])} / {_n(f['both_s'])} | {_n(f['both_ratio'], '.1f', '×')} | "
                 f"{f['h_s']:.1f} / {f['s_s']:.1f} | " if s else f"– | – | – | {f['h_s']:.1f} / – | ")
-        row += f"{f['fits']} | {f['fit_med']:.0f} / {f['fit_p90']:.0f} |"
+        row += f"{f['fits']} | {_n(f['fit_med'])} / {_n(f['fit_p90'])} |"
         out.append(row)
     if not sliders:
         out.append("")
@@ -654,6 +660,9 @@ def main() -> None:
                     help=f"keys per clip, from frame 0 (default {DEFAULT_KEYS}; 0: all)")
     ap.add_argument("--drop-noise", type=float, default=0.0, help="σ px of each handle drop (default 0)")
     ap.add_argument("--no-sliders", action="store_true", help="the handle operator only")
+    ap.add_argument("--key-seconds", type=float, default=0.0,
+                    help=f"space the keys by time instead of every {KEY_EVERY} frames (e.g. 0.6: {KEY_EVERY} "
+                         "frames at 30 fps; four of the clips are at 120 fps)")
     ap.add_argument("--from-truth", action="store_true",
                     help="a diagnosis: each key after the first starts from (and has as its neighbour) the "
                          "previous key's truth instead of the operator's own pose, so that one failed key "
@@ -682,9 +691,12 @@ def main() -> None:
     body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}, scipy {scipy.__version__}')}; "
             f"load average {load0} at the start, {load1} at the end (a shared machine: timings scale with it); "
             f"{minutes:.1f} min in all; run with `{' '.join(['bench_assist.py'] + sys.argv[1:])}`", "",
-            f"A key every {KEY_EVERY} frames of each clip from frame 0 "
-            f"({'all keys' if not args.max_keys else f'the first {args.max_keys}'} of each), each from the "
-            "operator's own previous key (the first from the rest pose at the truth's orientation rounded to "
+            (f"A key every {args.key_seconds:g} s" if args.key_seconds else f"A key every {KEY_EVERY} frames")
+            + f" of each clip from frame 0 ({'all keys' if not args.max_keys else f'the first {args.max_keys}'} "
+            "of each), each from "
+            + ("the previous key's truth (`--from-truth`, a diagnosis: as if it had been posed exactly; it is "
+               "also the neighbouring key)" if args.from_truth else "the operator's own previous key")
+            + " (the first from the rest pose at the truth's orientation rounded to "
             "right angles, placed by size on the root's ray); one tracking camera per clip as in the oracle "
             "(1920×1080, f 1000–1500 px, 2.5–6 m, seeded); limits: anatomical, widened per clip to admit the truth. "
             "Accepted: RMS over the 28 joints and sites ≤ 3 px, root-relative MPJPE ≤ 30 mm, no limit violated. "
@@ -707,7 +719,8 @@ def main() -> None:
     body.append(f"**Done-when**: median handle actions per key {f['h_med']:.0f} ≤ {TARGET_MEDIAN_ACTIONS}: "
                 f"{'PASS' if verdict_h else 'FAIL'}; sliders / handles "
                 + (f"{f['ratio']:.1f}× ≥ {TARGET_RATIO:g}×: {'PASS' if verdict_r else 'FAIL'} "
-                   f"(on the {f['both']} keys both accepted: {f['both_ratio']:.1f}×)." if slide else "not measured."))
+                   f"(on the {f['both']} keys both accepted: {_n(f['both_ratio'], '.1f', '×')})." if slide
+                   else "not measured."))
     body.append("")
     if not verdict_h:
         failed.append(f"median handle actions per key {f['h_med']:.0f} > {TARGET_MEDIAN_ACTIONS}")
