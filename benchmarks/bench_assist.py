@@ -3,7 +3,8 @@ posing them with sliders, on real motion capture (issue 10, "Scripted operator")
 
 **Material.**  Every clip of ``../shared/data/bvh`` retargeted onto the humanoid
 (``benchmarks/clips.py``); a key every 18 frames from frame 0.  One camera per clip, drawn
-as in the synthetic oracle of ``bench_fit.py`` (seeded): 1920×1080, f uniform in
+as in the synthetic oracle of ``bench_fit.py`` (seeded per clip, so that ``--clips`` repeats a
+clip of the full run): 1920×1080, f uniform in
 1000–1500 px, the subject 2.5–6 m away, yaw uniform, height 0.3–2.2 m; it *follows* the
 subject (a tracking shot: at each key it sits at that offset from the root and looks at
 the root), redrawn until every joint and site of every key is inside the image.  The
@@ -65,7 +66,7 @@ not accepted counting as its operator's cap; the ratio of the medians; keys acce
 same on the keys both operators accepted; the handle operator's actions until RMS and
 MPJPE were met (limits aside); wall-clock time per key and per ``fit_pose`` call (this
 shared machine).  By default the first :data:`DEFAULT_KEYS` keys of each clip
-(``--max-keys 0``: all 332, about an hour here).
+(``--max-keys 0``: all 332 keys, one to two hours here at 14 s (handles) and 5 s (sliders) per key).
 
 Run:  PYTHONPATH=. python benchmarks/bench_assist.py [--quick] [--clips NAME ...] [--write]
 """
@@ -77,6 +78,7 @@ import collections
 import sys
 import time
 import warnings
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -360,7 +362,7 @@ class SliderEvaluator:
     A slider moves one joint's local rotation (or the root's position): the points below
     that joint turn rigidly about it, by ``D = W_parent R(e_new) W^T``, and the others stay,
     so one forward kinematics of the current pose serves every slider and value (exactly
-    what a full forward kinematics per candidate gives, see ``--check``)."""
+    what a full forward kinematics per candidate gives: :func:`check_sliders`)."""
 
     def __init__(self, sk, judge: Judge):
         self.sk, self.judge = sk, judge
@@ -407,6 +409,28 @@ class SliderEvaluator:
         out[3:] = np.where(mask, moved, out[3:])
         rms, mp = self.judge.of_points(out.reshape(S * n, -1, 3))
         return rms.reshape(S, n), mp.reshape(S, n)
+
+
+def check_sliders(sk, judge: Judge, pose, rng) -> float:
+    """The largest difference (px or mm) between :class:`SliderEvaluator` and a full forward
+    kinematics of every candidate, on random slider values about ``pose``."""
+    J = len(sk)
+    t, e = np.array(pose.root_position, float), np.array(pose.euler_angles(sk), float)
+    values = np.concatenate([t[:, None] + rng.normal(0, 0.3, (3, 4)),
+                             e.ravel()[:, None] + rng.normal(0, 1, (3 * J, 4))])
+    ev = SliderEvaluator(sk, judge)
+    ev.prepare(t, e)
+    rms, mp = ev(values)
+    S, n = values.shape
+    tb = np.broadcast_to(t, (S, n, 3)).copy()
+    eb = np.broadcast_to(e, (S, n, J, 3)).copy()
+    for s in range(S):
+        if s < 3:
+            tb[s, :, s] = values[s]
+        else:
+            eb[s, :, (s - 3) // 3, (s - 3) % 3] = values[s]
+    rms2, mp2 = judge.of_state(tb.reshape(-1, 3), eb.reshape(-1, J, 3))
+    return float(max(np.max(np.abs(rms - rms2.reshape(S, n))), np.max(np.abs(mp - mp2.reshape(S, n)))))
 
 
 def slider_operator(sk, judge: Judge, start, lim, clip: str, frame: int) -> KeyResult:
@@ -496,6 +520,10 @@ def run_clip(path: Path, rng, args, log) -> tuple[list[KeyResult], list[KeyResul
         judge = Judge(sk, cam, tp, pts[i], lim)
         if i == 0:
             start_h = start_s = placed_rest(sk, cam, tp, judge.uv)
+            off = check_sliders(sk, judge, start_h, np.random.default_rng(0))
+            if not off < 1e-6:                     # the contenders must agree before anything is counted
+                print(f"the sliders' evaluator disagrees with forward kinematics by {off:.3g}", file=sys.stderr)
+                raise SystemExit(1)
         elif args.from_truth:                      # a diagnosis: as if the previous key were posed exactly
             start_h = start_s = truths[i - 1]
         else:
@@ -674,10 +702,10 @@ def main() -> None:
         args.max_keys = min(args.max_keys or 3, 3)
     warnings.simplefilter("ignore", GimbalLockWarning)
     load0 = open("/proc/loadavg").read().split()[0]
-    rng = np.random.default_rng(args.seed)
     t_all = time.perf_counter()
     groups, infos = {}, {}
     for path in mocap_paths(args.clips):
+        rng = np.random.default_rng([args.seed, zlib.crc32(path.stem.encode())])   # per clip: --clips repeats it
         h, s, info = run_clip(path, rng, args, lambda m: print(m, flush=True))
         groups[path.stem] = (h, s)
         infos[path.stem] = info
