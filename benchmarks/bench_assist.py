@@ -87,25 +87,21 @@ import scipy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_fit import world_points  # noqa: E402
-from clips import mocap_paths, retargeted, truth_pose  # noqa: E402
+from clips import H, W, clip_limits, mocap_paths, placed_rest, retargeted, tracking_cameras, truth_pose, world_points  # noqa: E402
 from results import machine_info, publish  # noqa: E402
 
 import humocap  # noqa: E402
 from humocap import forward_kinematics  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
 from humocap.errors import GimbalLockWarning, HumocapError  # noqa: E402
-from humocap.fit import anatomical_limits, branch, fit_pose, flip  # noqa: E402
+from humocap.fit import branch, fit_pose, flip  # noqa: E402
 from humocap.rotations import (  # noqa: E402
-    euler_from_quat,
     matrix_from_quat,
     quat_from_euler,
     quat_from_euler_per_joint,
-    quat_from_matrix,
 )
 
 HEADING = "## Assisted posing: scripted operator (bench_assist.py)"
-W, H = 1920, 1080
 KEY_EVERY = 18
 ACCEPT_RMS_PX = 3.0
 ACCEPT_MPJPE_MM = 30.0
@@ -121,78 +117,6 @@ ROOT_RANGE_M = 1.5
 TARGET_MEDIAN_ACTIONS = 8
 TARGET_RATIO = 5.0
 GOLDEN = (np.sqrt(5) - 1) / 2
-
-
-# ---------------------------------------------------------------------------- material
-def tracking_cameras(rng, roots: np.ndarray, points: np.ndarray) -> tuple[list[Camera], dict]:
-    """One camera per key following the root (see the module docs), drawn until every
-    point of every key is inside the image."""
-    for _ in range(500):
-        f = rng.uniform(1000, 1500)
-        d = rng.uniform(2.5, 6.0)
-        yaw = rng.uniform(0, 2 * np.pi)
-        height = rng.uniform(0.3, 2.2)
-        offset = np.array([d * np.sin(yaw), 0.0, d * np.cos(yaw)])
-        cams = []
-        for root, pts in zip(roots, points):
-            eye = np.array([root[0] + offset[0], height, root[2] + offset[2]])
-            cam = Camera(W, H, f).look_at(eye, root)
-            uv = cam.project(pts)
-            if not (np.all(np.isfinite(uv)) and np.all((uv > 8) & (uv < [W - 9, H - 9]))):
-                break
-            cams.append(cam)
-        else:
-            return cams, {"f": f, "d": d, "yaw_deg": np.degrees(yaw), "height": height}
-    raise RuntimeError("no tracking camera keeps the whole body in the image at every key")
-
-
-def clip_limits(sk, truths) -> tuple[np.ndarray, int]:
-    """The anatomical limits widened to admit every key's truth, and how many Euler angle
-    bounds had to move."""
-    base = anatomical_limits(sk)
-    e = np.stack([t.euler for t in truths])
-    lim = base.copy()
-    lim[..., 0] = np.minimum(lim[..., 0], e.min(0) - 1e-9)
-    lim[..., 1] = np.maximum(lim[..., 1], e.max(0) + 1e-9)
-    return lim, int(np.sum(lim[1:] != base[1:]))
-
-
-def _nearest_right_angle(R: np.ndarray) -> np.ndarray:
-    """Of the 24 rotations that map axes onto axes, the nearest to ``R``."""
-    import itertools
-    best, score = np.eye(3), -np.inf
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            Q = np.zeros((3, 3))
-            Q[list(range(3)), list(perm)] = signs
-            if np.linalg.det(Q) > 0 and np.trace(Q.T @ R) > score:
-                best, score = Q, np.trace(Q.T @ R)
-    return best
-
-
-def placed_rest(sk, cam: Camera, truth, truth_uv: np.ndarray):
-    """The first key's start: the rest pose turned to the truth's orientation rounded to
-    right angles in the camera's upright frame, root on the ray through the root's pixel
-    at the depth where its size in the image matches the person's."""
-    rest = humocap.Pose.rest(sk)
-    toward = cam.position - truth.root_position
-    toward[1] = 0.0
-    z = toward / np.linalg.norm(toward)
-    y = np.array([0.0, 1.0, 0.0])
-    F = np.stack([np.cross(y, z), y, z], axis=1)            # columns: the camera's upright frame
-    R0 = F @ _nearest_right_angle(F.T @ matrix_from_quat(truth.rotations[0]))
-    e = rest.euler_angles(sk)
-    e[0] = euler_from_quat(quat_from_matrix(R0), sk.euler_orders[0])
-    pose = humocap.Pose.from_euler(sk, np.zeros(3), e)
-    X = world_points(sk, pose)                                 # root at the origin
-    Xc = X @ cam.rotation.T                                    # camera axes
-    spread_m = np.sqrt(np.mean(np.sum((Xc[:, :2] - Xc[:, :2].mean(0)) ** 2, -1)))
-    spread_px = np.sqrt(np.mean(np.sum((truth_uv - truth_uv.mean(0)) ** 2, -1)))
-    depth = cam.focal * spread_m / spread_px
-    u, v = truth_uv[0]
-    ray = np.array([(u - cam.cx) / cam.focal, (v - cam.cy) / cam.focal, 1.0])
-    root = (depth * ray - cam.translation) @ cam.rotation     # R^T (x - t)
-    return pose.with_root_position(root)
 
 
 # ---------------------------------------------------------------------------- the judge
