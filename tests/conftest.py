@@ -184,3 +184,15 @@ def opencv_projection(camera, points) -> np.ndarray:
     uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec,
                               np.asarray(camera.translation, np.float64), camera.intrinsic_matrix, None)
     return uv.reshape(-1, 2)
+
+
+def write_gradient_clip(path, n_frames: int, size=(320, 240), fps: float = 20):
+    """A small MPEG-4 clip whose gradient changes every frame (each frame tells itself apart),
+    for the editor's tests; returns ``path``."""
+    from humocap.video import write_video
+
+    y, x = np.mgrid[0:size[1], 0:size[0]]
+    frames = [np.dstack([(x + 4 * i) % 256, y % 256, np.full_like(x, 60 + 4 * i)]).astype(np.uint8)
+              for i in range(n_frames)]
+    write_video(path, frames, fps=fps)
+    return path

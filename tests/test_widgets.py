@@ -7,6 +7,7 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import write_gradient_clip
 
 from humocap import KeyframeSet
 from humocap.errors import HumocapError
@@ -18,12 +19,7 @@ from humocap.widgets import PoseEditor
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
     """A 40-frame 320×240 clip with a gradient that changes per frame."""
-    path = tmp_path_factory.mktemp("clip") / "clip.mp4"
-    y, x = np.mgrid[0:240, 0:320]
-    frames = [np.dstack([(x + 4 * i) % 256, y % 256, np.full_like(x, 60 + 4 * i)]).astype(np.uint8)
-              for i in range(40)]
-    write_video(path, frames, fps=20)
-    return path
+    return write_gradient_clip(tmp_path_factory.mktemp("clip") / "clip.mp4", 40)
 
 
 @pytest.fixture

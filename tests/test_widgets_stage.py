@@ -9,19 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import write_gradient_clip
 
-from humocap.video import VideoSource, write_video
+from humocap.video import VideoSource
 from humocap.widgets import PoseEditor
 
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
-    path = tmp_path_factory.mktemp("clip") / "clip.mp4"
-    y, x = np.mgrid[0:240, 0:320]
-    frames = [np.dstack([(x + 4 * i) % 256, y % 256, np.full_like(x, 60 + 4 * i)]).astype(np.uint8)
-              for i in range(20)]
-    write_video(path, frames, fps=20)
-    return path
+    return write_gradient_clip(tmp_path_factory.mktemp("clip") / "clip.mp4", 20)
 
 
 @pytest.fixture
