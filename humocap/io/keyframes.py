@@ -42,7 +42,8 @@ saying so.
 Writes are atomic (:mod:`humocap.io.files`): a crash or a kill at any moment leaves
 either the old file or the new one, never a torn one.
 Loading validates every field and raises :class:`humocap.errors.FileFormatError`
-naming the file and the field.  Nothing in a file is executed (plain ``json``).
+naming the file and the field.  Nothing in a file is executed (plain JSON: humocap's own layout is read by orjson a
+megabyte of keys at a time, anything else by the standard ``json`` scanner, whose errors name the line).
 Saving runs the same checks first (:func:`dumps`), so humocap never writes a file that it
 would refuse to load.
 
