@@ -37,8 +37,6 @@ SIZE, FPS = (640, 480), 30.0
 
 CHILD = textwrap.dedent("""
     import sys, time
-    import numpy as np
-    from humocap import KeyframeSet, Pose, Skeleton
     from humocap.widgets import PoseEditor
     clip, keys_path, out, view = sys.argv[1:5]
     editor = PoseEditor(clip, keys_path)
@@ -52,11 +50,11 @@ CHILD = textwrap.dedent("""
 
 MAKE = textwrap.dedent("""
     import sys
+    from pathlib import Path
     import numpy as np
     from humocap import KeyframeSet, Pose, Skeleton
     sys.path.insert(0, sys.argv[4])
     from bench_posing import make_clip
-    from pathlib import Path
     clip, keys_path, n = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])
     make_clip(clip, n, (640, 480))
     sk = Skeleton.humanoid()

@@ -723,12 +723,10 @@ def _fast_keys(text: str, i: int, r: _Reader, names: tuple[str, ...]) -> tuple[_
     """
     if orjson is None:
         return None
-    end = len(text.rstrip()) - 1                       # the document's closing "}"
+    end = _last_non_blank(text, len(text) - 1, i)      # the document's closing "}"
     if end <= i or text[end] != "}":
         return None
-    close = end - 1                                    # the keys' closing "]" before it
-    while close > i and text[close] in " \t\n\r":
-        close -= 1
+    close = _last_non_blank(text, end - 1, i)          # the keys' closing "]" before it
     if close <= i or text[close] != "]":
         return None
     parts: list[_Keys] = []
@@ -745,6 +743,14 @@ def _fast_keys(text: str, i: int, r: _Reader, names: tuple[str, ...]) -> tuple[_
             done += len(chunk)
         start = close if cut is None else cut.end()
     return _joined(parts, len(names)), close + 1
+
+
+def _last_non_blank(text: str, k: int, floor: int) -> int:
+    """The last index at or before ``k`` (and above ``floor``) that is not JSON whitespace;
+    ``floor`` if there is none.  (``text.rstrip()`` would copy the whole document.)"""
+    while k > floor and text[k] in " \t\n\r":
+        k -= 1
+    return k
 
 
 def _stream_keys(text: str, i: int, scan, r: _Reader, names: tuple[str, ...]) -> tuple[_Keys, int]:
