@@ -196,3 +196,21 @@ def write_gradient_clip(path, n_frames: int, size=(320, 240), fps: float = 20):
               for i in range(n_frames)]
     write_video(path, frames, fps=fps)
     return path
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    """A 20-frame 320×240 gradient clip (:func:`write_gradient_clip`) for the editor's tests;
+    a test module may define its own ``clip``."""
+    return write_gradient_clip(tmp_path_factory.mktemp("clip") / "clip.mp4", 20)
+
+
+@pytest.fixture
+def editor(clip, tmp_path):
+    """A ``PoseEditor`` on ``clip`` with a 160 px wide view and a key file of its own, closed after."""
+    from humocap.widgets import PoseEditor
+
+    ed = PoseEditor(clip, tmp_path / "keys.humocap.json", max_width=160)
+    ed.wait()
+    yield ed
+    ed.close()

@@ -12,16 +12,10 @@ import json
 
 import numpy as np
 import pytest
-from conftest import write_gradient_clip
 
 from humocap.skeleton import forward_kinematics
 from humocap.widgets import PoseEditor
 from humocap.widgets.editor import CLOSED_NOTICE, REPLACED_NOTICE
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    return write_gradient_clip(tmp_path_factory.mktemp("clip") / "clip.mp4", 20)
 
 
 class Browser:
@@ -52,14 +46,6 @@ class Browser:
     def send(self, **message):
         self.ed.image.handle_message(message)
         self.ed.wait()
-
-
-@pytest.fixture
-def editor(clip, tmp_path):
-    ed = PoseEditor(clip, tmp_path / "keys.humocap.json", max_width=160)
-    ed.wait()
-    yield ed
-    ed.close()
 
 
 def video_px(uv):

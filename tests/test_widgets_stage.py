@@ -9,23 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import write_gradient_clip
 
 from humocap.video import VideoSource
-from humocap.widgets import PoseEditor
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    return write_gradient_clip(tmp_path_factory.mktemp("clip") / "clip.mp4", 20)
-
-
-@pytest.fixture
-def editor(clip, tmp_path):
-    ed = PoseEditor(clip, tmp_path / "keys.humocap.json", max_width=160)
-    ed.wait()
-    yield ed
-    ed.close()
 
 
 def pelvis_on_display(ed) -> np.ndarray:
