@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _quat
-from ._model import N_ROOT, Model, camera_base
+from ._model import N_ROOT, Model, ViewRows, camera_base
 
 __all__ = ["Problem", "State", "Evaluation", "evaluate", "residuals", "normal_equations", "solve", "LOSSES"]
 
@@ -42,10 +42,10 @@ class Problem:
     """What one batch is fitted to (shared by its B poses, except the prior's reference)."""
 
     model: Model
-    camera: object
-    idx: np.ndarray            # (n,) targeted points
-    targets: np.ndarray        # (n, 2) pixels
-    weights: np.ndarray        # (n,)
+    camera: object             # None with ``views``
+    idx: np.ndarray            # (n,) targeted points (with ``views``: each row's point)
+    targets: np.ndarray        # (n, 2) pixels, or (B, n, 2): one set per pose of the batch
+    weights: np.ndarray        # (n,) or (B, n)
     lo: np.ndarray             # (B, J, 3) radians (row 0 unused)
     hi: np.ndarray
     t_ref: np.ndarray          # (B, 3)
@@ -57,6 +57,7 @@ class Problem:
     loss: str = "huber"
     scale: float = 10.0        # px
     free: np.ndarray | None = None   # (N,) bool: parameters the solver may move
+    views: ViewRows | None = None    # several cameras (ideal pinholes): the rows of idx/targets
 
 
 @dataclass
@@ -120,8 +121,17 @@ class _Prepared:
         N = m.n_params
         self.q_ref = pb.q_ref
         self.to_ref = _right_product(_quat.conjugate(pb.q_ref))
-        self.base = camera_base(pb.camera)
-        self.centre = np.array([pb.camera.cx, pb.camera.cy])
+        if pb.views is None:
+            cam = pb.camera
+            self.base = camera_base(cam)
+            self.centre = np.array([cam.cx, cam.cy])
+            fy = getattr(cam, "focal_y", cam.focal)
+            self.f = cam.focal if fy == cam.focal else np.array([cam.focal, fy])
+            self.focal_y = None if fy == cam.focal else fy
+        else:                          # several cameras: the kinematics in the world frame
+            self.base = None
+            self.centre = pb.views.c
+            self.f = pb.views.f
         diag = np.empty(N)
         diag[0:3] = pb.prior_t ** 2
         diag[3:6] = pb.prior_r ** 2
@@ -142,7 +152,7 @@ class Evaluation:
     """One evaluation of a batch: cost (B,), pixels (B, n, 2) and what the normal
     equations reuse (:func:`normal_equations`)."""
 
-    __slots__ = ("cost", "uv", "r", "omega", "Xc", "frames", "dt", "dr", "de")
+    __slots__ = ("cost", "uv", "r", "omega", "Xc", "Xw", "frames", "dt", "dr", "de")
 
 
 def residuals(pb: Problem, st: State) -> Evaluation:
@@ -150,9 +160,12 @@ def residuals(pb: Problem, st: State) -> Evaluation:
     m = pb.model
     prep = _prepared(pb)
     T, R, M2 = m.frames(st.t, st.q, st.e, prep.base)              # camera-frame transforms
-    Xc = m.points_of(T, pb.idx)
+    if pb.views is None:
+        Xw, Xc = None, m.points_of(T, pb.idx)
+    else:                                                        # world frame, then each row's camera
+        Xw, Xc = pb.views.to_cameras(m, T)
     z = Xc[..., 2:3]
-    uv = pb.camera.focal * Xc[..., :2] / np.where(z > 1e-6, z, 1e-6) + prep.centre
+    uv = prep.f * Xc[..., :2] / np.where(z > 1e-6, z, 1e-6) + prep.centre
     r = uv - pb.targets
     s = np.sqrt(np.sum(r * r, axis=-1))
     rho, omega = _robust(pb.loss, s, pb.scale)
@@ -165,6 +178,7 @@ def residuals(pb: Problem, st: State) -> Evaluation:
     ev = Evaluation()
     ev.cost = np.where(behind, np.inf, cost)
     ev.uv, ev.r, ev.omega, ev.Xc, ev.frames, ev.dt, ev.dr, ev.de = uv, r, omega, Xc, (T, R, M2), dt, dr, de
+    ev.Xw = Xw
     return ev
 
 
@@ -175,7 +189,11 @@ def normal_equations(pb: Problem, ev: Evaluation):
     B = len(ev.cost)
     T, R, M2 = ev.frames
     A = m.axes(T, R, M2, prep.base)
-    Ju = m.pixel_jacobian(pb.camera.focal, ev.Xc, T, A, pb.camera.rotation, pb.idx)   # (B, 2n, N)
+    if pb.views is None:
+        Ju = m.pixel_jacobian(pb.camera.focal, ev.Xc, T, A, pb.camera.rotation, pb.idx,
+                              prep.focal_y)                             # (B, 2n, N)
+    else:
+        Ju = m.views_jacobian(pb.views, ev.Xc, ev.Xw, T, A)
     sw = np.sqrt(pb.weights * ev.omega)                                 # (B, n)
     sw2 = np.repeat(sw, 2, axis=1)                                      # (B, 2n)
     Jw = Ju * sw2[..., None]

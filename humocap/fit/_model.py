@@ -36,7 +36,7 @@ import numpy as np
 from .. import _quat
 from ..skeleton import Skeleton
 
-__all__ = ["Model", "model_for", "N_ROOT", "project", "camera_base", "quat_matrix", "rotations_from_euler"]
+__all__ = ["Model", "ViewRows", "model_for", "N_ROOT", "project", "camera_base", "quat_matrix", "rotations_from_euler"]
 
 #: Columns of the root: translation (3) and rotation vector (3).
 N_ROOT = 6
@@ -176,10 +176,11 @@ class Model:
         return mask
 
     def pixel_jacobian(self, focal: float, Xc: np.ndarray, T: np.ndarray, A: np.ndarray,
-                       cam_rotation: np.ndarray, idx: np.ndarray) -> np.ndarray:
+                       cam_rotation: np.ndarray, idx: np.ndarray, focal_y: float | None = None) -> np.ndarray:
         """d(u, v)/dparams (B, 2 n, N) of the points ``idx`` at camera-frame positions Xc
         (B, n, 3), from camera-frame transforms ``T`` and axes ``A`` (:meth:`frames` and
-        :meth:`axes` with ``base`` the camera's world-to-camera transform).
+        :meth:`axes` with ``base`` the camera's world-to-camera transform); ``focal`` is fx,
+        ``focal_y`` fy (default fx).
 
         With ``g`` a row of the pinhole's derivative ``du/dX`` and ``m = X × g`` (both
         (2, 3) per point), a rotation about axis ``a`` through ``P`` moves the pixel by
@@ -189,19 +190,21 @@ class Model:
         """
         B, n = Xc.shape[:2]
         x, y, z = Xc[..., 0], Xc[..., 1], Xc[..., 2]
+        fy = focal if focal_y is None else focal_y
         a = focal / z
-        ax, ay = a * x / z, a * y / z
+        b = a if focal_y is None else fy / z
+        ax, ay = a * x / z, b * y / z
         G = np.zeros((B, n, 2, 6))
         G[..., 0, 0] = a
         G[..., 0, 2] = -ax
         G[..., 0, 3] = -y * ax
         G[..., 0, 4] = focal + x * ax
         G[..., 0, 5] = -a * y
-        G[..., 1, 1] = a
+        G[..., 1, 1] = b
         G[..., 1, 2] = -ay
-        G[..., 1, 3] = -(focal + y * ay)
+        G[..., 1, 3] = -(fy + y * ay)
         G[..., 1, 4] = x * ay
-        G[..., 1, 5] = a * x
+        G[..., 1, 5] = b * x
         J = self.n_joints
         Q = np.empty((B, 6, self.n_params))
         Q[:, :3, :3] = cam_rotation
@@ -210,6 +213,67 @@ class Model:
         Q[:, :3, 3:] = _cross(np.repeat(T[:, :, :3, 3], 3, axis=1), Af).swapaxes(-1, -2)
         Q[:, 3:, 3:] = Af.swapaxes(-1, -2)
         return (G.reshape(B, 2 * n, 6) @ Q) * self.moves_mask(idx)
+
+    def views_jacobian(self, rows: ViewRows, Xc: np.ndarray, Xw: np.ndarray, T: np.ndarray,
+                       A: np.ndarray) -> np.ndarray:
+        """d(u, v)/dparams (B, 2 n, N) of the rows of several cameras (:class:`ViewRows`):
+        world-frame transforms ``T`` and axes ``A`` (:meth:`frames`, :meth:`axes` without
+        ``base``), each row's point at ``Xw`` (B, n, 3) in the world and ``Xc`` in its
+        camera.  The same product as :meth:`pixel_jacobian` in the world frame: the row of
+        the pinhole's derivative is ``g = (du/dXc) R_v`` for the row's camera rotation
+        ``R_v``, ``m = Xw × g``, and ``Q`` holds the identity for the translation and, per
+        angle, ``(P × a; a)`` with world centres and axes (shared by every camera)."""
+        B, n = Xc.shape[:2]
+        x, y, z = Xc[..., 0], Xc[..., 1], Xc[..., 2]
+        a = rows.f[:, 0] / z
+        b = rows.f[:, 1] / z
+        Gc = np.zeros((B, n, 2, 3))
+        Gc[..., 0, 0] = a
+        Gc[..., 0, 2] = -a * x / z
+        Gc[..., 1, 1] = b
+        Gc[..., 1, 2] = -b * y / z
+        G = np.empty((B, n, 2, 6))
+        G[..., :3] = Gc @ rows.R                                        # (n, 3, 3) per row
+        G[..., 3:] = _cross(Xw[:, :, None, :], G[..., :3])
+        J = self.n_joints
+        Q = np.empty((B, 6, self.n_params))
+        Q[:, :3, :3] = _EYE
+        Q[:, 3:, :3] = 0.0
+        Af = A.reshape(B, 3 * J, 3)
+        Q[:, :3, 3:] = _cross(np.repeat(T[:, :, :3, 3], 3, axis=1), Af).swapaxes(-1, -2)
+        Q[:, 3:, 3:] = Af.swapaxes(-1, -2)
+        return (G.reshape(B, 2 * n, 6) @ Q) * self.moves_mask(rows.idx)
+
+
+class ViewRows:
+    """The targeted points of several cameras as one list of rows (see
+    :func:`humocap.fit._lm.residuals`): row ``i`` is point ``idx[i]`` seen by camera
+    ``view[i]``, whose world→camera rotation ``R[i]`` (3, 3), translation ``t[i]`` (3,),
+    focal lengths ``f[i] = (fx, fy)`` and principal point ``c[i]`` (2,) it carries (ideal
+    pinhole cameras: the lens is undone on the targets).  ``unique`` are the distinct
+    points and ``inverse`` maps each row to its place in ``unique``: forward kinematics
+    gives every point once, each camera then sees it."""
+
+    def __init__(self, view: np.ndarray, idx: np.ndarray, cameras):
+        self.view = np.asarray(view, dtype=np.intp)
+        self.idx = np.asarray(idx, dtype=np.intp)
+        R = np.stack([np.asarray(c.rotation, float) for c in cameras])
+        t = np.stack([np.asarray(c.translation, float) for c in cameras])
+        f = np.array([[c.focal, c.focal_y] for c in cameras], dtype=float)
+        cc = np.array([[c.cx, c.cy] for c in cameras], dtype=float)
+        self.R, self.t, self.f, self.c = R[self.view], t[self.view], f[self.view], cc[self.view]
+        self.unique, self.inverse = np.unique(self.idx, return_inverse=True)
+        self.n_views = len(cameras)
+
+    def __len__(self) -> int:
+        return len(self.idx)
+
+    def to_cameras(self, model: Model, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions ``Xw`` (B, n, 3) of every row's point from world-frame transforms
+        ``T`` (:meth:`Model.frames`), and the same in each row's camera ``Xc`` (B, n, 3)."""
+        Xw = model.points_of(T, self.unique)[:, self.inverse]
+        Xc = (self.R @ Xw[..., None])[..., 0] + self.t
+        return Xw, Xc
 
 
 _BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
