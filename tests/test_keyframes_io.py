@@ -150,7 +150,7 @@ def test_duplicate_keys_are_refused(tmp_path, good_doc):
 
 
 def test_a_newer_version_is_refused_clearly(tmp_path, good_doc):
-    good_doc["version"] = 3
+    good_doc["version"] = 4                  # version 3 (a rig) is read since format 3
     err = load_error(write(tmp_path, good_doc))
     assert err.field == "version" and "newer humocap" in str(err) and "Upgrade" in str(err)
 

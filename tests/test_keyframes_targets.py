@@ -169,10 +169,10 @@ def test_targets_in_a_version_1_file_are_refused(tmp_path, doc):
 
 
 def test_a_newer_version_is_refused_with_a_clear_error(tmp_path, doc):
-    doc["version"] = 3
+    doc["version"] = 4                       # this humocap reads up to 3 (a rig: tests/test_keyframe_rig.py)
     err = load_error(tmp_path, doc)
-    assert err.field == "version" and "format version 3, written by a newer humocap" in str(err)
-    assert "reads versions up to 2" in str(err)
+    assert err.field == "version" and "format version 4, written by a newer humocap" in str(err)
+    assert "reads versions up to 3" in str(err)
 
 
 def test_null_targets_mean_none(tmp_path, doc):

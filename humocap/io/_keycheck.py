@@ -15,19 +15,37 @@ from typing import Any, NamedTuple, NoReturn
 
 import numpy as np
 
+from ..camera import Camera
 from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_MOTION_BYTES, MAX_VALUE, frame_limit
 from ..rotations import EULER_ORDERS, quat_angle, quat_from_euler_per_joint
 from ..skeleton import Skeleton
 from ..targets import BRANCHES, Target, limb_names
+from ._rigcheck import DISTORTED_FIELDS, read_rig
+from .rigkeys import KeyRig
 
-__all__ = ["FORMAT", "VERSION", "TARGETS_VERSION", "MAX_INT_DIGITS", "max_frames", "Digits", "parse_int",
-           "Reader", "kind", "read_skeleton", "Keys", "Document", "validate", "key_arrays", "joined"]
+__all__ = ["FORMAT", "VERSION", "TARGETS_VERSION", "RIG_VERSION", "MAX_INT_DIGITS", "max_frames", "Digits",
+           "parse_int", "Reader", "kind", "read_skeleton", "Keys", "Document", "validate", "key_arrays", "joined",
+           "version_needed"]
 
 FORMAT = "humocap-keyframes"
-VERSION = 2
+#: The newest version this humocap reads (and the one it writes when a file needs it).
+VERSION = 3
 #: The first version with per-key ``targets`` and ``branches``.
 TARGETS_VERSION = 2
+#: The first version with a ``rig`` (several cameras, per-view ``views`` targets) and with
+#: cameras that have ``focal_y`` or ``distortion`` (which version-2 readers do not know).
+RIG_VERSION = 3
+
+
+def version_needed(doc: dict) -> int:
+    """The oldest version that holds the document humocap is about to write: 3 with a rig
+    or a camera with ``focal_y`` / ``distortion`` (a version-2 reader would take that
+    camera for a pinhole one, or fail on it later), else 2 (older humocap opens it)."""
+    camera = doc.get("camera")
+    if doc.get("rig") is not None or (isinstance(camera, dict) and any(k in camera for k in DISTORTED_FIELDS)):
+        return RIG_VERSION
+    return TARGETS_VERSION
 
 MAX_INT_DIGITS = 18          # |n| < 10**18: exact in int64, far below float overflow
 _EULER_TOL = 1e-6             # rad: entered Euler angles and their quaternion must agree
@@ -60,6 +78,10 @@ class Reader:
     def __init__(self, path: str | os.PathLike, writing: bool = False):
         self.path = os.fspath(path)
         self.writing = writing
+
+    def kind(self, v: Any) -> str:
+        """What ``v`` is, in words (:func:`kind`)."""
+        return kind(v)
 
     def fail(self, field: str, message: str) -> FileFormatError:
         if self.writing:
@@ -217,8 +239,8 @@ class Keys(NamedTuple):
     quats: np.ndarray           # (K, J, 4), as written (unit within 1e-6)
     euler: np.ndarray           # (E, J, 3), for the keys in `entered`
     entered: np.ndarray         # (E,) indices of the keys with Euler angles
-    # (key index, targets, branches) of the keys that have either: as read, then (after
-    # _check_marks) as {point: Target} and {limb: side}
+    # (key index, targets, branches, views) of the keys that have any: as read, then (after
+    # _check_marks) as {point: Target}, {limb: side} and {camera: {point: Target}}
     marks: tuple = ()
 
 
@@ -231,6 +253,7 @@ class Document(NamedTuple):
     editor: dict | None
     skeleton: Skeleton
     keys: Keys
+    rig: KeyRig | None = None
 
 
 def validate(doc: Any, r: Reader, keys: Keys | None = None) -> Document:
@@ -243,7 +266,7 @@ def validate(doc: Any, r: Reader, keys: Keys | None = None) -> Document:
         raise r.fail("format", f"expected {FORMAT!r}: this is not a humocap key-frame file "
                      f"(format is {fmt!r})")
     version = r.whole(r.get(doc, "version", ""), "version", "a whole number")
-    if version > VERSION:
+    if version > VERSION:  # (a version-2 humocap says the same of version 3: its reader reads up to 2)
         raise r.fail("version", f"the file is format version {version}, written by a newer humocap; "
                      f"this humocap reads versions up to {VERSION}. Upgrade humocap to open it")
     if version < 1:
@@ -264,6 +287,7 @@ def validate(doc: Any, r: Reader, keys: Keys | None = None) -> Document:
         r.plain(v, name)
     notes = r.get(doc, "notes", "", optional=True) or ""
     notes = r.string(notes, "notes")
+    rig = _rig(r, doc, version, camera, video)
     skeleton = read_skeleton(r, r.get(doc, "skeleton", ""))
     limit = max_frames(len(skeleton))
     if n_frames > limit:
@@ -276,8 +300,32 @@ def validate(doc: Any, r: Reader, keys: Keys | None = None) -> Document:
         keys = _keys(r, r.listof(r.get(doc, "keys", ""), "keys"), skeleton, n_frames)
     else:
         keys = _check_keys(r, keys, skeleton, n_frames)
-    keys = _check_marks(r, keys, skeleton, version)
-    return Document(fps, n_frames, video, camera, notes, editor, skeleton, keys)
+    keys = _check_marks(r, keys, skeleton, version, rig)
+    return Document(fps, n_frames, video, camera, notes, editor, skeleton, keys, rig)
+
+
+def _rig(r: Reader, doc: dict, version: int, camera: dict | None, video: dict | None) -> KeyRig | None:
+    """The ``rig`` field (version 3), and the file's ``camera`` and ``video``, which must be
+    its first (reference) camera's."""
+    raw = doc.get("rig")
+    if raw is None:
+        return None
+    if version < RIG_VERSION:
+        raise r.fail("rig", f"a rig is new in format version {RIG_VERSION}, but the file says version {version}")
+    rig = read_rig(r, raw)
+    ref = rig.views[0]
+    if camera is None or camera != ref.camera.to_dict():
+        try:
+            same = camera is not None and Camera.from_dict(camera) == ref.camera
+        except HumocapError:
+            same = False
+        if not same:
+            raise r.fail("camera", f"expected the rig's first camera {ref.name!r} (rig.cameras[0].camera): a rig "
+                         "file's camera is its reference view's")
+    if video != ref.video:
+        raise r.fail("video", f"expected the rig's first camera {ref.name!r}'s video (rig.cameras[0].video), "
+                     f"got {video!r}")
+    return rig
 
 
 def _keys(r: Reader, entries: list, skeleton: Skeleton, n_frames: int) -> Keys:
@@ -298,9 +346,9 @@ def key_arrays(r: Reader, entries: list, names: tuple[str, ...], offset: int = 0
     for k, entry in enumerate(entries):
         try:
             frame, rot, eul = entry["frame"], entry["rotations"], entry.get("euler")
-            targets, branches = entry.get("targets"), entry.get("branches")
-            if targets is not None or branches is not None:
-                marks.append((offset + k, targets, branches))
+            targets, branches, views = entry.get("targets"), entry.get("branches"), entry.get("views")
+            if targets is not None or branches is not None or views is not None:
+                marks.append((offset + k, targets, branches, views))
             roots.append(entry["root_position"])
             if type(frame) is not int or type(rot) is not dict or len(rot) != nj:
                 raise KeyError
@@ -332,64 +380,89 @@ def joined(parts: list[Keys], nj: int) -> Keys:
     return Keys(frames, roots, quats, euler, entered, tuple(m for part in parts for m in part.marks))
 
 
-def _check_marks(r: Reader, keys: Keys, skeleton: Skeleton, version: int) -> Keys:
-    """The keys' targets and branches (version 2), every field checked: unknown points and
-    limbs, pixels that are not two finite numbers, ``pinned`` not true/false.  One quick
-    pass of type checks; anything irregular goes to :func:`_mark_errors`, which names it."""
+def _check_marks(r: Reader, keys: Keys, skeleton: Skeleton, version: int, rig: KeyRig | None = None) -> Keys:
+    """The keys' targets and branches (version 2) and other views' targets (``views``,
+    version 3 with a rig), every field checked: unknown points, limbs and cameras, pixels
+    that are not two finite numbers, ``pinned`` not true/false.  One quick pass of type
+    checks; anything irregular goes to :func:`_mark_errors`, which names it."""
     if not keys.marks:
         return keys
-    k0 = keys.marks[0][0]
-    if version < TARGETS_VERSION:
-        field = "targets" if keys.marks[0][1] is not None else "branches"
-        raise r.fail(f"keys[{k0}].{field}", f"per-key {field} are new in format version {TARGETS_VERSION}, "
-                     f"but the file says version {version}")
+    for k, targets, branches, views in keys.marks:
+        if version < TARGETS_VERSION:
+            field = "targets" if targets is not None else "branches" if branches is not None else "views"
+            raise r.fail(f"keys[{k}].{field}", f"per-key {field} are new in format version {TARGETS_VERSION}, "
+                         f"but the file says version {version}")
+        if views is not None and rig is None:
+            raise r.fail(f"keys[{k}].views", f"key at frame {int(keys.frames[k])}: per-view targets need the file's "
+                         f"rig (format version {RIG_VERSION}), and the file has none")
     points, limbs = frozenset(skeleton.point_names), frozenset(limb_names(skeleton))
-    numbers = (int, float)
+    others = frozenset(rig.names[1:]) if rig is not None else frozenset()
     out = []
-    for k, targets, branches in keys.marks:
-        checked: dict[str, Target] = {}
+    for k, targets, branches, views in keys.marks:
         pinned: dict[str, str] = {}
+        per_view: dict[str, dict[str, Target]] = {}
         try:
-            for name, t in (targets.items() if targets is not None else ()):
-                uv, pin = t["uv"], t["pinned"]
-                if name not in points or len(t) != 2 or type(uv) is not list or len(uv) != 2 \
-                        or type(pin) is not bool or type(uv[0]) not in numbers or type(uv[1]) not in numbers \
-                        or not (abs(uv[0]) <= MAX_VALUE and abs(uv[1]) <= MAX_VALUE):   # also NaN, huge
-                    raise ValueError
-                checked[name] = Target(uv[0], uv[1], pin)
+            checked = _quick_targets(targets, points)
             for limb, side in (branches.items() if branches is not None else ()):
                 if limb not in limbs or type(side) is not str or side not in BRANCHES:
                     raise ValueError
                 pinned[limb] = side
+            for camera, view in (views.items() if views is not None else ()):
+                if camera not in others or view is None:
+                    raise ValueError
+                got = _quick_targets(view, points)
+                if got:
+                    per_view[camera] = got
         except (KeyError, TypeError, AttributeError, ValueError):
-            _mark_errors(r, k, int(keys.frames[k]), targets, branches, skeleton)
-        out.append((k, checked, pinned))
+            _mark_errors(r, k, int(keys.frames[k]), targets, branches, views, skeleton, rig)
+        out.append((k, checked, pinned, per_view))
     return keys._replace(marks=tuple(out))
 
 
-def _mark_errors(r: Reader, k: int, frame: int, targets: Any, branches: Any, skeleton: Skeleton) -> NoReturn:
-    """Raise the error of the first irregular target or branch of ``keys[k]``, naming its field."""
+def _quick_targets(targets: Any, points: frozenset) -> dict[str, Target]:
+    """``{point: {"uv": [u, v], "pinned": bool}}`` as Targets; ValueError (or a
+    KeyError/TypeError/AttributeError) for anything irregular, which the caller names."""
+    checked: dict[str, Target] = {}
+    numbers = (int, float)
+    for name, t in (targets.items() if targets is not None else ()):
+        uv, pin = t["uv"], t["pinned"]
+        if name not in points or len(t) != 2 or type(uv) is not list or len(uv) != 2 \
+                or type(pin) is not bool or type(uv[0]) not in numbers or type(uv[1]) not in numbers \
+                or not (abs(uv[0]) <= MAX_VALUE and abs(uv[1]) <= MAX_VALUE):   # also NaN, huge
+            raise ValueError
+        checked[name] = Target(uv[0], uv[1], pin)
+    return checked
+
+
+def _target_errors(r: Reader, w: str, frame: int, targets: Any, skeleton: Skeleton, view: str = "") -> None:
+    """Raise the error of the first irregular target of ``targets`` (the field ``w``)."""
+    points = skeleton.point_names
+    at = f"key at frame {frame}{view}"
+    if not isinstance(targets, dict):
+        raise r.fail(w, f"{at}: expected an object of point name → target, got {kind(targets)}")
+    for name, t in targets.items():
+        f = f"{w}.{name}"
+        if name not in points:
+            raise r.fail(f, f"{at}: unknown point {name!r}; a target names a joint or "
+                         f"a site of the skeleton ({', '.join(points[:4])}, ..., {points[-1]})")
+        if not isinstance(t, dict) or set(t) != {"uv", "pinned"}:
+            got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else kind(t)
+            raise r.fail(f, f'{at}: expected {{"uv": [u, v], "pinned": true/false}}, got {got}')
+        for i, x in enumerate(r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")):
+            if abs(x) > MAX_VALUE:                 # a huge whole number that orjson read as a float
+                raise r.fail(f"{f}.uv[{i}]", f"{at}: expected a number of pixels within "
+                             f"±{MAX_VALUE:g}, got {x:g}")
+        if not isinstance(t["pinned"], bool):
+            raise r.fail(f"{f}.pinned", f"{at}: expected true or false, got {kind(t['pinned'])}")
+
+
+def _mark_errors(r: Reader, k: int, frame: int, targets: Any, branches: Any, views: Any, skeleton: Skeleton,
+                 rig: KeyRig | None) -> NoReturn:
+    """Raise the error of the first irregular target, branch or view of ``keys[k]``, naming its field."""
     w = f"keys[{k}]"
-    points, limbs = skeleton.point_names, limb_names(skeleton)
+    limbs = limb_names(skeleton)
     if targets is not None:
-        if not isinstance(targets, dict):
-            raise r.fail(f"{w}.targets", f"expected an object of point name → target, got {kind(targets)}")
-        for name, t in targets.items():
-            f = f"{w}.targets.{name}"
-            if name not in points:
-                raise r.fail(f, f"key at frame {frame}: unknown point {name!r}; a target names a joint or "
-                             f"a site of the skeleton ({', '.join(points[:4])}, ..., {points[-1]})")
-            if not isinstance(t, dict) or set(t) != {"uv", "pinned"}:
-                got = f"the fields {', '.join(sorted(t))}" if isinstance(t, dict) else kind(t)
-                raise r.fail(f, f'key at frame {frame}: expected {{"uv": [u, v], "pinned": true/false}}, '
-                             f"got {got}")
-            for i, x in enumerate(r.vector(t["uv"], 2, f"{f}.uv", "pixel coordinates (u, v)")):
-                if abs(x) > MAX_VALUE:                 # a huge whole number that orjson read as a float
-                    raise r.fail(f"{f}.uv[{i}]", f"key at frame {frame}: expected a number of pixels within "
-                                 f"±{MAX_VALUE:g}, got {x:g}")
-            if not isinstance(t["pinned"], bool):
-                raise r.fail(f"{f}.pinned", f"key at frame {frame}: expected true or false, "
-                             f"got {kind(t['pinned'])}")
+        _target_errors(r, f"{w}.targets", frame, targets, skeleton)
     if branches is not None:
         if not isinstance(branches, dict):
             raise r.fail(f"{w}.branches", f"expected an object of limb → \"near\" or \"far\", "
@@ -402,6 +475,18 @@ def _mark_errors(r: Reader, k: int, frame: int, targets: Any, branches: Any, ske
                 got = repr(side) if isinstance(side, str) else kind(side)
                 raise r.fail(f"{w}.branches.{limb}", f'key at frame {frame}: expected "near" or "far", '
                              f"got {got}")
+    if views is not None and rig is not None:
+        if not isinstance(views, dict):
+            raise r.fail(f"{w}.views", f"key at frame {frame}: expected an object of camera name → targets, "
+                         f"got {kind(views)}")
+        for camera, view in views.items():
+            if camera == rig.reference:
+                raise r.fail(f"{w}.views.{camera}", f"key at frame {frame}: {camera!r} is the rig's first "
+                             f"(reference) camera, whose targets are the key's own \"targets\"")
+            if camera not in rig.names:
+                raise r.fail(f"{w}.views.{camera}", f"key at frame {frame}: {camera!r} is not one of the rig's "
+                             f"cameras ({', '.join(rig.names)})")
+            _target_errors(r, f"{w}.views.{camera}", frame, view, skeleton, f", camera {camera!r}")
     raise r.fail(f"{w}.targets", "the targets are not as expected")   # pragma: no cover - caught above
 
 

@@ -4,11 +4,14 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
 
     {
       "format": "humocap-keyframes",
-      "version": 2,
+      "version": 3,                                         # 2 unless the file needs 3 (below)
       "fps": 50.0,
       "n_frames": 205,
       "video": {"path": "clip.mp4", "fingerprint": "…"} | null,
       "camera": {…} | null,
+      "rig": {"calibration": "Calib.qca.txt" | null,         # version 3, optional
+              "cameras": [{"name": "cam01", "camera": {…}, "video": {"path": …, "fingerprint": …} | null,
+                           "offset": 0}, …]},
       "notes": "",
       "editor": {"frame": 40, "joint": "l_elbow", …,          # view state to reopen where left
                  "suggested": {"fingerprint": "…", "candidates": [[frame, kind, reason, score], …]}}
@@ -24,7 +27,8 @@ A UTF-8 JSON document, human-readable and diff-able (one line per key)::
            "rotations": {"HumanoidRoot": [w, x, y, z], …},       # every joint
            "euler": {"HumanoidRoot": [a, b, c], …} | absent,
            "targets": {"l_wrist": {"uv": [u, v], "pinned": true}, …} | absent,   # version 2
-           "branches": {"l_elbow": "near", …} | absent}, …]                      # version 2
+           "branches": {"l_elbow": "near", …} | absent,                         # version 2
+           "views": {"cam02": {"l_wrist": {"uv": [u, v], "pinned": true}, …}, …} | absent}, …]  # version 3
     }
 
 Positions in metres, quaternions (w, x, y, z), Euler angles in radians in each joint's
@@ -36,8 +40,32 @@ Versions: **2** adds, per key, the 2D ``targets`` (point → pixels ``uv`` of th
 camera at the video's full size, and ``pinned``: whether the fit uses it; a point is a
 joint or a site of the skeleton) and the user's pinned depth ``branches`` (limb →
 ``"near"``/``"far"``; see :mod:`humocap.targets`).  Version **1** files (no targets) open
-unchanged; humocap writes version 2.  A file of a newer version is refused with a message
-saying so.
+unchanged.
+
+Version **3** adds the ``rig`` (:mod:`humocap.io.rigkeys`): the cameras the keys were posed
+on, in order, each with its name, calibrated camera (``width``, ``height``, ``focal``, ``cx``,
+``cy``, ``rotation`` (world→camera, row-major), ``translation`` (metres), and when not the
+default ``focal_y`` and ``distortion``: OpenCV's k1 k2 p1 p2 [k3 [k4 k5 k6]]; the fields of
+:meth:`humocap.camera.Camera.to_dict`), its video reference and its frame ``offset`` (the
+view's clip frame that is the key file's frame 0, as :class:`humocap.rig.Rig`'s); and per key
+``views``: the targets in every camera but the first, in that camera's pixels at its
+video's full size.  The **first** camera is the reference: the file's ``camera`` and
+``video`` are its own (checked), and each key's ``targets`` are in it, so a reader that
+knows one view reads a rig file as its first view.  ``calibration`` only says where the
+cameras came from; the file keeps the cameras themselves.  Version 3 also holds a
+``camera`` with ``focal_y`` or ``distortion`` (a lens model that version-2 readers do not
+know).
+
+Which version humocap writes: the oldest that holds the file (:func:`version_needed`):
+**2** for one camera without ``focal_y``/``distortion`` (older humocap opens it, and a
+version-1 or 2 file saved again without new content stays readable by them), **3** with a
+rig or with a distorted camera, so that an older humocap refuses it ("format version 3,
+written by a newer humocap; this humocap reads versions up to 2. Upgrade humocap") instead
+of taking the camera for a pinhole one.  (Version-2 files with such a camera, written
+before version 3 existed, open unchanged.)  A file of a newer version than :data:`VERSION` is
+refused with a message saying so.  A key file with a rig loads as a
+:class:`~humocap.io.rigkeys.RigKeyframeSet` (a :class:`~humocap.motion.KeyframeSet`, so every
+exporter and single-view tool takes it), any other as a ``KeyframeSet``.
 
 Writes are atomic (:mod:`humocap.io.files`): a crash or a kill at any moment leaves
 either the old file or the new one, never a torn one.
@@ -49,7 +77,8 @@ would refuse to load.  (The checks live in :mod:`humocap.io._keycheck`, the read
 text in :mod:`humocap.io._keyread`; this module is the format and its public functions.)
 
 Limits: integers of more than 18 digits are refused (they cannot be frame counts or
-positions); ``n_frames`` is refused when the motion interpolated over it would not fit
+positions); a rig camera's image sides are at most 65,536 pixels and its offset at most
+10⁹ frames; ``n_frames`` is refused when the motion interpolated over it would not fit
 :data:`MAX_MOTION_BYTES` (``n_frames × joints × 4 × 8`` bytes of quaternions; the budget
 every reader shares; see :func:`max_frames`).
 """
@@ -69,12 +98,15 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose
-from ._keycheck import FORMAT, TARGETS_VERSION, VERSION, Document, Reader, max_frames, validate  # noqa: F401 (TARGETS_VERSION re-exported)
+from ._keycheck import (FORMAT, RIG_VERSION, TARGETS_VERSION, VERSION, Document, Reader,  # noqa: F401 (re-exported)
+                        max_frames, validate, version_needed)
 from ._keyread import decode, orjson, read_document  # orjson: the fast parser, None if missing
 from .files import FileStamp, atomic_write_text, read_stamped
+from .rigkeys import KeyRig, RigKeyframeSet, RigView
 
-__all__ = ["FORMAT", "VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load", "load_stamped",
-           "dumps", "loads", "to_dict", "from_dict", "atomic_write_text"]
+__all__ = ["FORMAT", "VERSION", "TARGETS_VERSION", "RIG_VERSION", "MAX_MOTION_BYTES", "max_frames", "save", "load",
+           "load_stamped", "dumps", "loads", "to_dict", "from_dict", "atomic_write_text",
+           "KeyRig", "RigView", "RigKeyframeSet"]
 
 _CONVENTIONS = {
     "quaternion": "Hamilton (w, x, y, z), unit, local to the parent joint",
@@ -89,6 +121,7 @@ _CONVENTIONS = {
 def to_dict(keys: KeyframeSet) -> dict[str, Any]:
     """The JSON-ready document for a KeyframeSet (not checked: see :func:`dumps`)."""
     sk = keys.skeleton
+    views = keys.marks_of_views() if isinstance(keys, RigKeyframeSet) else {}
     doc_keys = []
     for frame, pose in keys.items():
         entry: dict[str, Any] = {
@@ -103,15 +136,22 @@ def to_dict(keys: KeyframeSet) -> dict[str, Any]:
             entry["targets"] = {p: {"uv": [t.u, t.v], "pinned": t.pinned} for p, t in targets.items()}
         if branches:
             entry["branches"] = branches
+        if views.get(frame):
+            entry["views"] = {c: {p: {"uv": [t.u, t.v], "pinned": t.pinned} for p, t in targets.items()}
+                              for c, targets in views[frame].items()}
         doc_keys.append(entry)
-    return {
-        "format": FORMAT, "version": VERSION,
+    doc: dict[str, Any] = {
+        "format": FORMAT, "version": TARGETS_VERSION,
         "fps": keys.fps, "n_frames": keys.n_frames,
-        "video": keys.video, "camera": keys.camera, "notes": keys.notes, "editor": keys.editor,
-        "conventions": _CONVENTIONS,
-        "skeleton": sk.to_dict(),
-        "keys": doc_keys,
-    }
+        "video": keys.video, "camera": keys.camera}
+    if isinstance(keys, RigKeyframeSet):
+        doc["rig"] = keys.rig.to_dict()
+    doc.update({"notes": keys.notes, "editor": keys.editor,
+                "conventions": _CONVENTIONS,
+                "skeleton": sk.to_dict(),
+                "keys": doc_keys})
+    doc["version"] = version_needed(doc)
+    return doc
 
 
 def dumps(keys: KeyframeSet, path: str | os.PathLike = "<key-frame document>", *,
@@ -150,7 +190,8 @@ def _format(value: Any, depth: int = 0, key: str = "") -> str:
     Diff-friendly (editing a key changes one line) and fast: the leaves go through
     json's C encoder, which ``indent=`` would switch off (10× slower for autosave).
     """
-    if not (isinstance(value, (dict, list)) and value and (depth < 2 or key == "joints")):
+    if not (isinstance(value, (dict, list)) and value and (depth < 2 or key == "joints"
+                                                           or (key == "cameras" and depth == 2))):
         return json.dumps(value, allow_nan=False, ensure_ascii=False)
     pad = " " * (depth + 1)
     if isinstance(value, dict):
@@ -163,8 +204,12 @@ def _build(d: Document, r: Reader) -> KeyframeSet:
     """The KeyframeSet of a checked document: the poses made in bulk (:meth:`Pose.batch`)."""
     ks = d.keys
     try:
-        out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
-                          editor=d.editor)
+        if d.rig is None:
+            out = KeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
+                              editor=d.editor)
+        else:
+            out = RigKeyframeSet(d.skeleton, d.fps, d.n_frames, video=d.video, camera=d.camera, notes=d.notes,
+                                 editor=d.editor, rig=d.rig)
         plain = np.ones(len(ks.frames), dtype=bool)
         plain[ks.entered] = False
         poses: list[Pose | None] = [None] * len(ks.frames)
@@ -175,9 +220,11 @@ def _build(d: Document, r: Reader) -> KeyframeSet:
                 poses[k] = pose
         # every key is in exactly one of the two row sets above, so no None is left
         out.update(zip(ks.frames.tolist(), cast("list[Pose]", poses)))
-        for k, targets, branches in ks.marks:          # checked by _check_marks
+        for k, targets, branches, views in ks.marks:          # checked by _check_marks
             out.set_targets(int(ks.frames[k]), targets)
             out.set_branches(int(ks.frames[k]), branches)
+            for camera, view in views.items():                # only with a rig (checked)
+                cast(RigKeyframeSet, out).set_view_targets(int(ks.frames[k]), camera, view)
     except HumocapError as exc:  # the checks above cover these; kept so nothing leaves unnamed
         raise r.fail("keys", str(exc)) from None
     return out
