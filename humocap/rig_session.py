@@ -225,6 +225,31 @@ class RigSession(PoseSession):
             self._changed()
             return result
 
+    def apply_views(self, pose, targets: dict, *, label: str = "propose") -> None:
+        """Make ``pose`` this frame's key and ``targets`` (view → {point: (u, v)}, each in its
+        camera's pixels) the pinned targets of those views, in one undo step (the views not
+        named keep theirs): e.g. a detector's proposal in every view."""
+        with self._lock:
+            checked = {}
+            for view, points in dict(targets).items():
+                name = self._view(view)
+                checked[name] = {}
+                for point, uv in dict(points).items():
+                    p = self._point(point)
+                    checked[name][p] = Target(*self._check_in_view(name, p, uv), True)
+            if np.shape(pose.rotations) != (len(self.skeleton), 4):
+                raise HumocapError(f"frame {self.frame}: apply_views: the pose has {np.shape(pose.rotations)[0]} "
+                                   f"joints, the session's skeleton {len(self.skeleton)}")
+            self._view_drag = None
+            self._drag = None
+            self._checkpoint((str(label), self.frame), merge=False)
+            self.pose = pose
+            self.keys.set(self.frame, pose)
+            for name, points in checked.items():
+                self.keys.set_view_targets(self.frame, name, points)
+            self._pending_edit = False
+            self._changed()
+
     def clear_view_target(self, view: str, point: str) -> None:
         """Remove ``point``'s target in ``view`` on the current key; one undo step."""
         with self._lock:

@@ -139,3 +139,18 @@ def test_a_file_without_a_rig_is_refused_with_what_to_open_instead(tmp_path):
     with pytest.raises(HumocapError, match="has no rig.*PoseSession"):
         RigSession.open(path)
     PoseSession.open(path, autosave=False).close()      # what it says works
+
+
+def test_apply_views_makes_the_key_and_every_named_views_targets_in_one_undo_step():
+    s = new_session()
+    truth = truth_pose()
+    seen = {name: pixels(cam, truth) for name, cam in CAMS.items()}
+    s.drag_in("side", "l_knee", seen["side"]["l_knee"], final=True)
+    s.apply_views(truth, {"front": {j: seen["front"][j] for j in JOINTS}})
+    assert set(s.view_targets("front")) == set(JOINTS)
+    assert set(s.view_targets("side")) == {"l_knee"}          # a view not named keeps its targets
+    assert s.rms_by_view()["front"] < 1e-6
+    s.undo()
+    assert s.view_targets("front") == {} and "l_knee" in s.view_targets("side")
+    with pytest.raises(HumocapError, match="view 'front', point l_wrist: .*outside"):
+        s.apply_views(truth, {"front": {"l_wrist": (-50.0, 10.0)}})

@@ -114,6 +114,9 @@ class RigEditor:
         self.redo_button = W.Button(description="Redo", icon="repeat")
         self.undo_button.on_click(lambda _b: self._run(self.session.undo))
         self.redo_button.on_click(lambda _b: self._run(self.session.redo))
+        self.propose_button = W.Button(description="Propose", icon="magic",
+                                       tooltip="the detector (BlazePose) in every view, then one pose fitted to all")
+        self.propose_button.on_click(lambda _b: self.propose())
         self.status = W.HTML()
         columns = [W.VBox([self.titles[n], self.canvases[n]], layout=W.Layout(width=f"{self._sizes[n][0] + 12}px"))
                    for n in names]
@@ -121,7 +124,7 @@ class RigEditor:
         views_box.add_class("hc-rig")
         legend = " ".join(f'<span style="color:{e.hex}">●</span> {e.text}' for e in COLOR_LEGEND)
         self.widget = W.VBox([W.HTML(_STYLE), views_box, self.frame_slider,
-                              W.HBox([self.undo_button, self.redo_button, W.HTML(legend)]), self.status])
+                              W.HBox([self.propose_button, self.undo_button, self.redo_button, W.HTML(legend)]), self.status])
         self.last_error: str = ""
         self.refresh()
 
@@ -243,6 +246,29 @@ class RigEditor:
             self._run(s.redo)
         elif command == "set_key":
             self._run(s.set_key)
+
+    def propose(self) -> None:
+        """Run the detector in every view on this frame and fit the one pose to all of its
+        landmarks (a view whose left and right the detector swapped is relabelled by the fit,
+        ``flips="auto"``); the landmarks become each view's targets.  One undo step.  Needs
+        the ``detect`` extra and its models (``humocap models install``)."""
+        try:
+            from ..detect.views import propose_views
+        except ImportError as exc:
+            self.last_error = f"Propose needs the detect extra: pip install 'humocap[detect]' ({exc})"
+            self.refresh()
+            return
+        self.status.value = "proposing: the detector in every view…"
+        s = self.session
+        try:
+            images = {n: self.rig.frame(n, s.frame) for n in self.views}
+            result, targets = propose_views(s.skeleton, {n: s.view_camera(n) for n in self.views}, images,
+                                            init=s.pose if s.is_key else None)
+            s.apply_views(result.pose, targets)
+            self.last_error = ""
+        except HumocapError as exc:
+            self.last_error = str(exc)
+        self.refresh()
 
     def go_to(self, frame: int) -> None:
         """Show the rig's ``frame`` in every view."""
