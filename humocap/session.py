@@ -59,6 +59,7 @@ from .errors import HumocapError
 from .interpolation import METHODS, Method
 from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
+from .io.rigkeys import RigKeyframeSet
 from .motion import KeyframeSet, KeySnapshot, Motion, Pose
 from .posing import AssistedPosing
 from .skeleton import Skeleton
@@ -611,7 +612,8 @@ class PoseSession(AssistedPosing):
               apply: bool = True) -> Merge:
         """Merge the keys in the file (another editor's) with the session's.
 
-        A key is its pose with its targets and pinned branches: one unit.  Key frames only
+        A key is its pose with its targets (in every view of a rig key file) and pinned
+        branches: one unit.  Key frames only
         one side has are kept; on a frame both have with different keys
         (:attr:`Merge.conflicts`) ``prefer`` decides, except for the frames in
         ``take_theirs``, which take the file's pose.  With ``apply=False`` nothing changes
@@ -621,7 +623,8 @@ class PoseSession(AssistedPosing):
         Raises
         ------
         HumocapError
-            If the file's skeleton differs, or it has keys outside this session's video.
+            If the file's skeleton differs, its rig has other cameras (or one has a rig and
+            the other none), or it has keys outside this session's video.
         """
         if prefer not in ("mine", "theirs"):
             raise HumocapError(f"prefer: expected 'mine' or 'theirs', got {prefer!r}")
@@ -636,6 +639,11 @@ class PoseSession(AssistedPosing):
                         (mine.skeleton.joint_names, mine.skeleton.euler_orders):
                     raise HumocapError(f"{self.path}: the file's skeleton differs from this session's: "
                                        "its keys cannot be merged; reload it or save as another file")
+                ours, other = (k.rig.names if isinstance(k, RigKeyframeSet) else () for k in (mine, theirs))
+                if ours != other:                  # a view's targets need that view
+                    raise HumocapError(f"{self.path}: the file's cameras ({', '.join(other) or 'no rig'}) differ "
+                                       f"from this session's ({', '.join(ours) or 'no rig'}): its keys cannot be "
+                                       "merged; reload it or save as another file")
                 added = tuple(f for f in theirs.frames if f not in mine)
                 conflicts = tuple(f for f in theirs.frames if f in mine and not mine.same_key(f, theirs))
                 outside = [f for f in added if f >= mine.n_frames]

@@ -9,7 +9,7 @@ Numbers are bounded before anything is sized by them: image sides up to
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -18,8 +18,8 @@ from ..errors import HumocapError
 from ..motion import MAX_VALUE
 from .rigkeys import MAX_IMAGE_SIDE, MAX_OFFSET, KeyRig, RigView
 
-if TYPE_CHECKING:                      # the Reader is passed in (no import cycle with _keycheck)
-    from ._keycheck import Reader
+#: ``humocap.io._keycheck.Reader``, passed in (not imported: _keycheck imports this module)
+Reader = Any
 
 __all__ = ["CAMERA_FIELDS", "DISTORTED_FIELDS", "read_rig", "read_camera"]
 
@@ -81,7 +81,8 @@ def read_camera(r: Reader, d: Any, field: str, name: str) -> Camera:
                          f"(4, 5 or 8 numbers), got {len(raw)}")
         dist = [_bounded(r, x, f"{field}.distortion[{i}]", what) for i, x in enumerate(raw)]
     try:
-        return Camera(size[0], size[1], focal, cx, cy, rot, t, focal_y=focal_y, distortion=dist)
+        lens: dict[str, Any] = {"focal_y": focal_y, "distortion": dist}
+        return Camera(size[0], size[1], focal, cx, cy, rot, t, **lens)
     except HumocapError as exc:        # the checks above cover these; kept so nothing leaves unnamed
         raise r.fail(field, f"{what}: {exc}") from None
 

@@ -98,8 +98,17 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 from ..motion import MAX_MOTION_BYTES, KeyframeSet, Pose
-from ._keycheck import (FORMAT, RIG_VERSION, TARGETS_VERSION, VERSION, Document, Reader,  # noqa: F401 (re-exported)
-                        max_frames, validate, version_needed)
+from ._keycheck import (  # noqa: F401 (re-exported)
+    FORMAT,
+    RIG_VERSION,
+    TARGETS_VERSION,
+    VERSION,
+    Document,
+    Reader,
+    max_frames,
+    validate,
+    version_needed,
+)
 from ._keyread import decode, orjson, read_document  # orjson: the fast parser, None if missing
 from .files import FileStamp, atomic_write_text, read_stamped
 from .rigkeys import KeyRig, RigKeyframeSet, RigView

@@ -40,7 +40,7 @@ import numpy.typing as npt
 from ..camera import Camera
 from ..errors import HumocapError
 from ..motion import MAX_VALUE, KeyframeSet, KeySnapshot
-from ..targets import Target, check_target
+from ..targets import KeyTargets, Target, check_target
 
 __all__ = ["RigView", "KeyRig", "RigKeyframeSet", "RigSnapshot", "MAX_IMAGE_SIDE", "MAX_OFFSET"]
 
@@ -198,7 +198,7 @@ class RigSnapshot(KeySnapshot):
             return NotImplemented
         return KeySnapshot.__eq__(self, other) is True and self.views == getattr(other, "views", ())
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None
 
 
 @dataclass(eq=False)
@@ -350,7 +350,8 @@ class RigKeyframeSet(KeyframeSet):
         else:
             self._views.pop(frame, None)
 
-    def views_for_fit(self, frame: int, *, pinned_only: bool = True) -> list[tuple[Camera, dict[str, tuple[float, float]]]]:
+    def views_for_fit(self, frame: int, *,
+                      pinned_only: bool = True) -> list[tuple[Camera, dict[str, tuple[float, float]]]]:
         """The key at ``frame``'s targets as ``fit_pose``'s multi-view input: one
         ``(camera, {point: (u, v)})`` per view with (pinned) targets, in the rig's order."""
         out = []
@@ -390,13 +391,13 @@ class RigKeyframeSet(KeyframeSet):
         super().restore(snapshot)
         self._views = views
 
-    def same_key(self, frame: int, other: KeyframeSet) -> bool:
+    def same_key(self, frame: int, other: KeyTargets) -> bool:
         """Also the other views' targets (False against a set without a rig that has
         none where this one has some)."""
         theirs = other._views.get(frame, {}) if isinstance(other, RigKeyframeSet) else {}
         return super().same_key(frame, other) and self._views.get(frame, {}) == theirs
 
-    def take(self, other: KeyframeSet, frames: Iterable[int]) -> None:
+    def take(self, other: KeyTargets, frames: Iterable[int]) -> None:
         """As :meth:`KeyframeSet.take`, with every view's targets; ``other`` must have the
         same cameras (or no rig: the taken keys then have only reference targets)."""
         if isinstance(other, RigKeyframeSet) and other.rig.names != self.rig.names:
