@@ -91,11 +91,12 @@ def _array(path: Path, value: object, field: str, shape: tuple[int, ...]) -> np.
     return a
 
 
-def _rotation(path: Path, m: np.ndarray, field: str) -> np.ndarray:
+def _rotation(path: Path, m: np.ndarray, field: str, camera: str) -> np.ndarray:
     err = np.abs(m @ m.T - np.eye(3)).max()
     if err > _ROTATION_TOL or np.linalg.det(m) < 0:
-        raise FileFormatError(path, f"expected a rotation matrix (orthonormal, determinant +1); it is off by "
-                              f"{err:.3g}" + (" and is a reflection" if np.linalg.det(m) < 0 else ""), field=field)
+        raise FileFormatError(path, f"camera {camera!r}: expected a rotation matrix (orthonormal, determinant +1); "
+                              f"it is off by {err:.3g}" + (" and is a reflection" if np.linalg.det(m) < 0 else ""),
+                              field=field)
     return m
 
 
@@ -202,7 +203,7 @@ def _read_qualisys(path: Path, text: str) -> dict[str, Camera]:
         tr = _child(path, el, "transform", name)
         r = np.array([[_attr(path, tr, f"r{i}{j}", name, "transform") for j in (1, 2, 3)] for i in (1, 2, 3)])
         centre = np.array([_attr(path, tr, k, name, "transform") for k in "xyz"]) * 1e-3
-        cam_to_world = _rotation(path, r.T, f"{name}.transform")   # columns (r11 r12 r13), ...
+        cam_to_world = _rotation(path, r.T, f"{name}.transform", name)   # columns (r11 r12 r13), ...
         rot = _QUALISYS_TO_OPENCV @ cam_to_world.T
         _unique(path, cameras, name, _camera(
             path, name, width=width, height=height, focal=a["focalLengthU"] / QUALISYS_SUBPIXELS,
@@ -242,7 +243,8 @@ def _read_toml(path: Path, text: str, scale: float) -> dict[str, Camera]:
         dist = _array(path, table["distortions"], f"{key}.distortions", (dist.size,))
         rot_raw = np.asarray(table["rotation"], dtype=object)
         if rot_raw.shape == (3, 3):
-            rot = _rotation(path, _array(path, table["rotation"], f"{key}.rotation", (3, 3)), f"{key}.rotation")
+            rot = _rotation(path, _array(path, table["rotation"], f"{key}.rotation", (3, 3)), f"{key}.rotation",
+                            name)
         else:
             rot = _rotvec_to_matrix(_array(path, table["rotation"], f"{key}.rotation", (3,)))
         t = _array(path, table["translation"], f"{key}.translation", (3,)) * scale
@@ -342,7 +344,7 @@ def _fs_camera(path: Path, fs, name: str, keys: dict[str, tuple[str, ...]], scal
         rot = _rotvec_to_matrix(r)
     else:
         mkey, m = first("R", (3, 3), required=False)
-        rot = np.eye(3) if m is None else _rotation(path, m, mkey)
+        rot = np.eye(3) if m is None else _rotation(path, m, mkey, name)
     _, t = first("T", (3,), required=False)
     return _camera(path, name, width=width, height=height, focal=fx, focal_y=fy, cx=cx, cy=cy, rotation=rot,
                    translation=np.zeros(3) if t is None else t * scale,
