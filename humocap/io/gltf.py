@@ -18,6 +18,15 @@ file to move around and no sidecar ``.bin`` to lose), chosen by the path's exten
   skin.  The capsule's rounded ends reach ``segment_starts`` and ``segment_ends`` (as in
   :attr:`humocap.Skeleton.height`).  Three materials colour the segments by side in the
   rest pose: ``left`` (+X of the root, blue), ``right`` (red) and ``midline`` (grey).
+* **Cameras** (optional, ``cameras=``; by default the rig's of a key file posed on several
+  cameras, :class:`humocap.io.rigkeys.RigKeyframeSet`): one node per camera, named after
+  it, a root of the scene beside joint 0, with a ``perspective`` camera: ``yfov = 2
+  atan(height / (2 fy))``, ``aspectRatio = (width / fx) / (height / fy)``, ``znear`` 0.01 m,
+  no ``zfar``.  The node is placed at the camera's centre and turned so that its −Z looks
+  along the camera's optical axis and its +Y is the image's up (glTF's camera axes; OpenCV's
+  turned half a turn about x).  glTF's camera has no principal point and no lens
+  distortion: the node's ``extras.humocap_camera`` keeps the whole camera
+  (:meth:`humocap.camera.Camera.to_dict`).  The cameras are in the world the keys are in.
 * **Animation.** One animation, ``"humocap"``: a ``rotation`` channel for every joint,
   a ``translation`` channel for the root and for every joint whose per-frame offsets
   (``Motion.offsets``, BVH joints with position channels) differ from its rest offset.
@@ -67,17 +76,20 @@ import base64
 import json
 import os
 import struct
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .._version import __version__
+from ..camera import Camera
 from ..errors import HumocapError
 from ..interpolation import METHODS, check_method
 from ..motion import NEAR_HALF_TURN, KeyframeSet, Motion
-from ..rotations import make_continuous, quat_angle
+from ..rotations import make_continuous, quat_angle, quat_from_matrix
 from ..skeleton import Skeleton, forward_kinematics
 from .files import atomic_write_bytes, atomic_write_text
+from .rigkeys import RigKeyframeSet
 
 __all__ = ["save"]
 
@@ -98,7 +110,7 @@ _MATERIALS = (("midline", (0.6, 0.6, 0.6, 1.0)), ("left", (0.15, 0.3, 0.8, 1.0))
 
 
 def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeSet, *,
-         method: str | None = None) -> None:
+         method: str | None = None, cameras: Mapping[str, Camera] | bool | None = None) -> None:
     """Write a motion (or key frames) as glTF 2.0: ``.glb`` binary or ``.gltf`` JSON.
 
     Parameters
@@ -116,6 +128,10 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeS
         ``motion.interpolate(method)`` at every frame.  A Motion is already sampled:
         every frame is written whatever the (valid) method, as :func:`humocap.io.hanim.save_x3d`
         does, so one call serves key frames and motions alike (``humocap export``).
+    cameras : dict of str to Camera, bool or None
+        Camera nodes to add (see the module notes): None (default) the rig's cameras of a
+        key set posed on a rig, else none; False none; True the rig's (an error without
+        one); a dict those cameras.
 
     Raises
     ------
@@ -144,12 +160,50 @@ def save(path: str | os.PathLike, skeleton: Skeleton, motion: Motion | KeyframeS
         raise HumocapError(f"motion: has {sampled.rotations.shape[1]} joints, the skeleton has "
                            f"{len(skeleton)}")
     doc, binary = _document(skeleton, sampled, frames)
+    _add_cameras(doc, _cameras_of(motion, cameras))
     if suffix == ".glb":
         atomic_write_bytes(path, _glb(doc, binary))
     else:
         doc["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
                                     + base64.b64encode(binary).decode("ascii"))
         atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def _cameras_of(motion: object, cameras: object) -> dict[str, Camera]:
+    rig = motion.rig.cameras if isinstance(motion, RigKeyframeSet) else None
+    if cameras is None:
+        return rig or {}
+    if cameras is False:
+        return {}
+    if cameras is True:
+        if rig is None:
+            raise HumocapError("cameras=True: the keys have no rig (a key file posed on several cameras)")
+        return rig
+    if not isinstance(cameras, Mapping) or not all(isinstance(c, Camera) for c in cameras.values()):
+        raise HumocapError(f"cameras: expected a dict of camera name to humocap.camera.Camera, got "
+                           f"{type(cameras).__name__}")
+    return {str(n): c for n, c in cameras.items()}
+
+
+#: glTF camera axes (x right, y up, looking along -z) in OpenCV's (x right, y down, z forward)
+_GLTF_FROM_OPENCV = np.diag([1.0, -1.0, -1.0])
+
+
+def _add_cameras(doc: dict, cameras: Mapping[str, Camera]) -> None:
+    """A perspective camera and a root node for each of ``cameras`` (module notes)."""
+    if not cameras:
+        return
+    doc["cameras"] = []
+    for name, cam in cameras.items():
+        doc["cameras"].append({"name": name, "type": "perspective", "perspective": {
+            "yfov": float(2 * np.arctan(cam.height / (2 * cam.focal_y))),
+            "aspectRatio": float((cam.width / cam.focal) / (cam.height / cam.focal_y)), "znear": 0.01}})
+        cam_to_world = cam.rotation.T @ _GLTF_FROM_OPENCV
+        doc["scenes"][0]["nodes"].append(len(doc["nodes"]))
+        doc["nodes"].append({"name": name, "camera": len(doc["cameras"]) - 1,
+                             "translation": cam.position.tolist(),
+                             "rotation": _gltf_from_quat(quat_from_matrix(cam_to_world)).tolist(),
+                             "extras": {"humocap_camera": cam.to_dict()}})
 
 
 # ----------------------------------------------------------------------------- sampling
