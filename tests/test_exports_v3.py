@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from test_gltf import run_validator
 from test_keyfile_v3 import NAMES, rig_cameras, rig_keys
+from test_rig_offsets import clip_detections
 
 from humocap import KeyframeSet, calibration
 from humocap.camera import Camera
@@ -203,4 +204,6 @@ def test_opensims_own_reader_opens_the_trc(tmp_path, rng):
     assert [row[1][k] for k in range(3)] == pytest.approx(pts[1, 1] * 1000.0)
 
 
-from test_rig_offsets import detections  # noqa: E402, F401  (the detector fixture, cached per session)
+@pytest.fixture(scope="module")
+def detections(shared_data, tmp_path_factory):
+    return clip_detections(shared_data, tmp_path_factory)       # cached per session (test_rig_offsets)

@@ -135,6 +135,10 @@ def test_the_shared_clip_by_the_heads_height(shared_data):
 
 @pytest.fixture(scope="module")
 def detections(shared_data, tmp_path_factory):
+    return clip_detections(shared_data, tmp_path_factory)
+
+
+def clip_detections(shared_data, tmp_path_factory) -> dict[str, np.ndarray]:
     """BlazePose in every view (100, 33, 3), once per session (as tests/test_multiview_data.py,
     the same cache file in the session's tmp folder)."""
     pytest.importorskip("ai_edge_litert")
