@@ -24,6 +24,7 @@ from humocap.io._keycheck import Reader
 from humocap.io._keyread import read_document
 from humocap.io.rigkeys import KeyRig, RigKeyframeSet, RigView
 from humocap.session import PoseSession
+from humocap.skeleton import forward_kinematics
 from humocap.targets import Target
 
 DATA = Path(__file__).parent / "data"
@@ -466,3 +467,26 @@ def test_merging_a_file_with_other_cameras_is_refused(tmp_path):
     with pytest.raises(HumocapError, match=r"cameras \(no rig\) differ from this session's \(cam01, cam02"):
         s.merge()
     s.close()
+
+
+# ----------------------------------------------------------------------------- residuals
+def test_every_views_residuals_and_check():
+    keys = rig_keys()
+    pose = keys[30]
+    cams = rig_cameras()
+    # targets exactly where the pose projects in cam02 (the test projects them), 40 px off in cam04
+    _, tf = forward_kinematics(keys.skeleton, pose.root_position, pose.rotations)
+    world = keys.skeleton.point_positions(tf)
+    names = keys.skeleton.point_names
+    on = cams["cam02"].project(world[names.index("l_knee")])
+    off = cams["cam04"].project(world[names.index("l_hip")]) + [40.0, 0.0]
+    keys.set_view_targets(30, "cam02", {"l_knee": tuple(on)})
+    keys.set_view_targets(30, "cam04", {"l_hip": tuple(off)})
+    res = keys.view_residuals(30)
+    assert set(res) == {"cam01", "cam02", "cam04"}
+    assert res["cam02"]["l_knee"] == pytest.approx(0.0, abs=1e-6) and res["cam04"].rms_px == pytest.approx(40.0)
+    warnings = [w for w in keys.check(residual_px=20.0) if w.kind == "high_residual"]
+    cam04 = [w for w in warnings if "camera cam04" in w.message]
+    assert len(cam04) == 1 and cam04[0].frame == 30 and cam04[0].joint == "l_hip" and "40.0 px RMS" in cam04[0].message
+    assert not any("camera cam02" in w.message for w in warnings)
+    assert [w.frame for w in keys.check()] == sorted(w.frame for w in keys.check())

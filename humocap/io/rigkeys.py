@@ -39,8 +39,8 @@ import numpy.typing as npt
 
 from ..camera import Camera
 from ..errors import HumocapError
-from ..motion import MAX_VALUE, KeyframeSet, KeySnapshot
-from ..targets import KeyTargets, Target, check_target
+from ..motion import MAX_VALUE, KeyframeSet, KeySnapshot, KeyWarning, Pose
+from ..targets import KeyTargets, Target, TargetResiduals, check_target, target_residuals
 
 __all__ = ["RigView", "KeyRig", "RigKeyframeSet", "RigSnapshot", "MAX_IMAGE_SIDE", "MAX_OFFSET"]
 
@@ -359,6 +359,40 @@ class RigKeyframeSet(KeyframeSet):
             uv = {p: t.uv for p, t in self.view_targets(frame, view.name).items() if t.pinned or not pinned_only}
             if uv:
                 out.append((view.camera, uv))
+        return out
+
+    def view_residuals(self, frame: int, pose: Pose | None = None) -> dict[str, TargetResiduals]:
+        """How far ``pose`` (default the key's) projects from the key at ``frame``'s targets,
+        in every view that has targets (:func:`humocap.targets.target_residuals` through
+        each view's camera)."""
+        f = self._keyed(frame, "residuals")
+        pose = self[f] if pose is None else pose
+        out = {}
+        for view in self.rig.views:
+            targets = self.view_targets(f, view.name)
+            if targets:
+                out[view.name] = target_residuals(self.skeleton, view.camera, pose, targets)
+        return out
+
+    def check(self, video_frames: int | None = None, *, residual_px: float = 8.0,
+              camera: Camera | None = None) -> list[KeyWarning]:
+        """:meth:`KeyframeSet.check`, and ``"high_residual"`` for every view: a key whose
+        pose projects farther than ``residual_px`` (RMS) from its pinned targets in a view
+        other than the reference (whose targets the base check covers) is reported with
+        that camera's name."""
+        out = super().check(video_frames, residual_px=residual_px, camera=camera)
+        for f in sorted(self._views):
+            for name, res in self.view_residuals(f).items():
+                if name == self.rig.reference or not res.rms_px > residual_px:
+                    continue
+                worst = res.worst(3)
+                n = int(res.pinned.sum())
+                out.append(KeyWarning(
+                    "high_residual", f"frame {f}, camera {name}: the pose is {res.rms_px:.1f} px RMS from its {n} "
+                    f"pinned target{'s' if n != 1 else ''} in that view (more than {residual_px:g} px); worst: "
+                    + ", ".join(f"{p} {d:.1f} px" for p, d in worst)
+                    + ". Drag those points again in that view, unpin a wrong target, or refit.", f, worst[0][0]))
+        out.sort(key=lambda w: w.frame)
         return out
 
     # --------------------------------------------------------------- keys, undo, merge
