@@ -32,7 +32,10 @@ when it read or last wrote it, and every write checks it under the file's lock. 
 file changed meanwhile nothing is overwritten: :attr:`PoseSession.conflict` holds the
 :class:`~humocap.io.files.WriteConflict` (also the autosave error, for a status line)
 until :meth:`~PoseSession.reload`, :meth:`~PoseSession.merge` or
-:meth:`~PoseSession.save_as` resolves it.  A failed autosave that is still failing when
+:meth:`~PoseSession.save_as` resolves it.  A key file posed on a rig (format 3) opens as a
+:class:`~humocap.io.rigkeys.RigKeyframeSet`: its cameras and every view's targets are
+autosaved, undone, reloaded and merged with the keys (a merge with a file of other
+cameras is refused).  A failed autosave that is still failing when
 the interpreter exits is reported on stderr (file, unsaved changes, reason), and the
 keys are rescued to a file beside it.
 """
