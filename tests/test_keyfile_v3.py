@@ -490,3 +490,17 @@ def test_every_views_residuals_and_check():
     assert len(cam04) == 1 and cam04[0].frame == 30 and cam04[0].joint == "l_hip" and "40.0 px RMS" in cam04[0].message
     assert not any("camera cam02" in w.message for w in warnings)
     assert [w.frame for w in keys.check()] == sorted(w.frame for w in keys.check())
+
+
+def test_a_snapshot_without_a_rig_camera_restores_or_changes_nothing():
+    from humocap.motion import KeySnapshot
+    keys = rig_keys()
+    before = keys.snapshot()
+    plain = KeySnapshot(before.keys[:1], before.n_frames, None)
+    keys.restore(plain)                                         # keys only: the rig's camera stays
+    assert keys.frames == [0] and keys.camera == rig_cameras()["cam01"].to_dict() and keys.view_targets(0) == {}
+    keys.restore(before)
+    bad = KeySnapshot(before.keys[:1], before.n_frames, {"focal_px": 3.0})
+    with pytest.raises(HumocapError, match="must be a Camera's dict"):
+        keys.restore(bad)
+    assert keys.snapshot() == before

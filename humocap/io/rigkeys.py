@@ -422,6 +422,11 @@ class RigKeyframeSet(KeyframeSet):
         if unknown:
             raise HumocapError(f"snapshot: it has targets in camera {unknown[0]!r}, which this rig's other views "
                                f"({', '.join(self.rig.names[1:]) or 'none'}) do not include")
+        if snapshot.camera is not None:
+            _camera_of(snapshot.camera, "snapshot.camera")        # before anything changes
+        else:
+            snapshot = RigSnapshot(snapshot.keys, snapshot.n_frames, self.camera, snapshot.targets,
+                                   snapshot.branches, snapshot.skeleton, tuple(views.items()))
         super().restore(snapshot)
         self._views = views
 
