@@ -39,8 +39,8 @@ import numpy.typing as npt
 
 from ..camera import Camera
 from ..errors import HumocapError
-from ..motion import MAX_VALUE, KeyframeSet, KeySnapshot
-from ..targets import Target, check_target
+from ..motion import MAX_VALUE, KeyframeSet, KeySnapshot, KeyWarning, Pose
+from ..targets import KeyTargets, Target, TargetResiduals, check_target, target_residuals
 
 __all__ = ["RigView", "KeyRig", "RigKeyframeSet", "RigSnapshot", "MAX_IMAGE_SIDE", "MAX_OFFSET"]
 
@@ -198,7 +198,7 @@ class RigSnapshot(KeySnapshot):
             return NotImplemented
         return KeySnapshot.__eq__(self, other) is True and self.views == getattr(other, "views", ())
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None
 
 
 @dataclass(eq=False)
@@ -350,7 +350,8 @@ class RigKeyframeSet(KeyframeSet):
         else:
             self._views.pop(frame, None)
 
-    def views_for_fit(self, frame: int, *, pinned_only: bool = True) -> list[tuple[Camera, dict[str, tuple[float, float]]]]:
+    def views_for_fit(self, frame: int, *,
+                      pinned_only: bool = True) -> list[tuple[Camera, dict[str, tuple[float, float]]]]:
         """The key at ``frame``'s targets as ``fit_pose``'s multi-view input: one
         ``(camera, {point: (u, v)})`` per view with (pinned) targets, in the rig's order."""
         out = []
@@ -358,6 +359,40 @@ class RigKeyframeSet(KeyframeSet):
             uv = {p: t.uv for p, t in self.view_targets(frame, view.name).items() if t.pinned or not pinned_only}
             if uv:
                 out.append((view.camera, uv))
+        return out
+
+    def view_residuals(self, frame: int, pose: Pose | None = None) -> dict[str, TargetResiduals]:
+        """How far ``pose`` (default the key's) projects from the key at ``frame``'s targets,
+        in every view that has targets (:func:`humocap.targets.target_residuals` through
+        each view's camera)."""
+        f = self._keyed(frame, "residuals")
+        pose = self[f] if pose is None else pose
+        out = {}
+        for view in self.rig.views:
+            targets = self.view_targets(f, view.name)
+            if targets:
+                out[view.name] = target_residuals(self.skeleton, view.camera, pose, targets)
+        return out
+
+    def check(self, video_frames: int | None = None, *, residual_px: float = 8.0,
+              camera: Camera | None = None) -> list[KeyWarning]:
+        """:meth:`KeyframeSet.check`, and ``"high_residual"`` for every view: a key whose
+        pose projects farther than ``residual_px`` (RMS) from its pinned targets in a view
+        other than the reference (whose targets the base check covers) is reported with
+        that camera's name."""
+        out = super().check(video_frames, residual_px=residual_px, camera=camera)
+        for f in sorted(self._views):
+            for name, res in self.view_residuals(f).items():
+                if name == self.rig.reference or not res.rms_px > residual_px:
+                    continue
+                worst = res.worst(3)
+                n = int(res.pinned.sum())
+                out.append(KeyWarning(
+                    "high_residual", f"frame {f}, camera {name}: the pose is {res.rms_px:.1f} px RMS from its {n} "
+                    f"pinned target{'s' if n != 1 else ''} in that view (more than {residual_px:g} px); worst: "
+                    + ", ".join(f"{p} {d:.1f} px" for p, d in worst)
+                    + ". Drag those points again in that view, unpin a wrong target, or refit.", f, worst[0][0]))
+        out.sort(key=lambda w: w.frame)
         return out
 
     # --------------------------------------------------------------- keys, undo, merge
@@ -387,16 +422,21 @@ class RigKeyframeSet(KeyframeSet):
         if unknown:
             raise HumocapError(f"snapshot: it has targets in camera {unknown[0]!r}, which this rig's other views "
                                f"({', '.join(self.rig.names[1:]) or 'none'}) do not include")
+        if snapshot.camera is not None:
+            _camera_of(snapshot.camera, "snapshot.camera")        # before anything changes
+        else:
+            snapshot = RigSnapshot(snapshot.keys, snapshot.n_frames, self.camera, snapshot.targets,
+                                   snapshot.branches, snapshot.skeleton, tuple(views.items()))
         super().restore(snapshot)
         self._views = views
 
-    def same_key(self, frame: int, other: KeyframeSet) -> bool:
+    def same_key(self, frame: int, other: KeyTargets) -> bool:
         """Also the other views' targets (False against a set without a rig that has
         none where this one has some)."""
         theirs = other._views.get(frame, {}) if isinstance(other, RigKeyframeSet) else {}
         return super().same_key(frame, other) and self._views.get(frame, {}) == theirs
 
-    def take(self, other: KeyframeSet, frames: Iterable[int]) -> None:
+    def take(self, other: KeyTargets, frames: Iterable[int]) -> None:
         """As :meth:`KeyframeSet.take`, with every view's targets; ``other`` must have the
         same cameras (or no rig: the taken keys then have only reference targets)."""
         if isinstance(other, RigKeyframeSet) and other.rig.names != self.rig.names:
