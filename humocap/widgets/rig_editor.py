@@ -139,11 +139,9 @@ class RigEditor:
                                    f"{', '.join(names)}")
             return session
         sk = skeleton if skeleton is not None else Skeleton.humanoid()
-        videos = {n: {"path": str(self.rig.videos[n].path), "fingerprint": self.rig.videos[n].fingerprint}
-                  for n in names}
-        key_rig = KeyRig.of({n: cams[n] for n in names}, videos,
-                            {n: self.rig.offsets[n] for n in names},
-                            None if self.rig.calibration_path is None else str(self.rig.calibration_path))
+        whole = self.rig.key_rig()             # the views shown, through the cameras given
+        key_rig = KeyRig.of({n: cams[n] for n in names}, {n: whole.view(n).video for n in names},
+                            {n: whole.view(n).offset for n in names}, whole.calibration)
         keys = RigKeyframeSet(sk, self.rig.fps, len(self.rig), rig=key_rig)
         return RigSession(keys, self.path, autosave=autosave)
 
