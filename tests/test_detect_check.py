@@ -88,6 +88,8 @@ def test_the_file_is_reopened_not_rerun(stored, video):
     assert not said
     assert np.array_equal(again.landmarks, fresh.landmarks)       # NaN-free: a person in every frame
     assert np.array_equal(again.visibility, fresh.visibility)
+    assert np.array_equal(again.world, fresh.world)               # the world landmarks too (version 2)
+    assert np.isfinite(fresh.world).all() and np.abs(fresh.world).max() < 2.0   # metres about the hips
     assert again.fingerprint == video.fingerprint and again.size == (1280, 720)
     assert fresh.found.all() and len(fresh) == 205
 
@@ -95,11 +97,12 @@ def test_the_file_is_reopened_not_rerun(stored, video):
 def test_the_file_holds_no_object_arrays(stored):
     path, _ = stored
     with zipfile.ZipFile(path) as z:
-        assert sorted(z.namelist()) == ["frames.npy", "landmarks.npy", "meta.npy", "score.npy", "visibility.npy"]
+        assert sorted(z.namelist()) == ["frames.npy", "landmarks.npy", "meta.npy", "score.npy", "visibility.npy",
+                                        "world.npy"]
     with np.load(path, allow_pickle=False) as a:
         assert all(a[k].dtype != object for k in a.files)
         meta = json.loads(str(a["meta"]))
-    assert meta["format"] == "humocap-detections" and meta["version"] == 1
+    assert meta["format"] == "humocap-detections" and meta["version"] == 2
 
 
 class FewFrames:
@@ -137,7 +140,14 @@ def test_another_video_or_version_is_said_and_rerun(stored, video, tmp_path):
     said.clear()
     cached_detections(other, copy, fps=video.fps, say=said.append)
     assert len(said) == 1 and "version 99" in said[0]
-    assert json.loads(str(np.load(copy)["meta"]))["version"] == 1
+    assert json.loads(str(np.load(copy)["meta"]))["version"] == 2
+    # a version-1 file (no world landmarks) is stale too: rerun, not misread
+    meta["version"] = 1
+    arrays["meta"] = np.array(json.dumps(meta))
+    del arrays["world"]
+    np.savez(copy, **arrays)
+    with pytest.raises(StaleDetections, match="version 1"):
+        load_detections(copy)
 
 
 def _write(path, **arrays):
@@ -147,10 +157,10 @@ def _write(path, **arrays):
 
 
 def _good_arrays(n=2):
-    meta = {"format": "humocap-detections", "version": 1, "fingerprint": "x", "n_frames": 10, "size": [64, 48],
+    meta = {"format": "humocap-detections", "version": 2, "fingerprint": "x", "n_frames": 10, "size": [64, 48],
             "fps": 30.0, "smooth": True, "landmark_names": list(LANDMARK_NAMES)}
     return {"meta": np.array(json.dumps(meta)), "frames": np.arange(n), "landmarks": np.zeros((n, 33, 2)),
-            "visibility": np.ones((n, 33)), "score": np.ones(n)}
+            "visibility": np.ones((n, 33)), "score": np.ones(n), "world": np.zeros((n, 33, 3))}
 
 
 @pytest.mark.parametrize("change, field", [
@@ -159,6 +169,8 @@ def _good_arrays(n=2):
     ({"frames": np.array([3, 1])}, "frames"),
     ({"score": np.array(["a", "b"])}, "score"),
     ({"landmarks": np.array([[[1.0, np.nan]] * 33] * 2)}, "landmarks"),
+    ({"world": np.zeros((2, 33, 2))}, "world"),
+    ({"world": np.array([[[0.0, 0.0, np.nan]] * 33] * 2)}, "world"),
     ({"meta": np.array("{not json")}, "meta"),
     ({"meta": np.array(json.dumps({"format": "other", "version": 1}))}, "meta.format"),
 ])

@@ -22,6 +22,7 @@ from __future__ import annotations
 from .blazepose import (
     COCO_FROM_BLAZEPOSE,
     LANDMARK_NAMES,
+    MAX_PEOPLE,
     BlazePose,
     PoseDetection,
     Region,
@@ -42,7 +43,8 @@ from .store import (
 )
 from .track import OneEuroFilter, PoseTracker
 
-__all__ = ["LANDMARK_NAMES", "COCO_FROM_BLAZEPOSE", "PoseDetection", "detect_pose", "detect_poses", "PoseTracker",
+__all__ = ["LANDMARK_NAMES", "COCO_FROM_BLAZEPOSE", "MAX_PEOPLE", "PoseDetection", "detect_pose", "detect_poses",
+           "PoseTracker",
            "OneEuroFilter", "BlazePose", "Region", "ModelError", "MODELS", "INSTALL_COMMAND",
            "install_models", "model_path", "models_dir", "propose_pose", "propose", "Proposal",
            "default_pipeline", "Check", "Flag", "check_against_video", "key_from_detections", "Detections",
@@ -52,21 +54,19 @@ __all__ = ["LANDMARK_NAMES", "COCO_FROM_BLAZEPOSE", "PoseDetection", "detect_pos
 
 def detect_poses(image, *, max_people: int | None = None, min_presence: float = 0.5,
                  models: str | None = None) -> list[PoseDetection]:
-    """Every person the detector finds in ``image`` (RGB uint8, ``(H, W, 3)``), most confident
-    first; each one's landmarks from its own region.  ``models``: a folder holding the two
-    model files (default :func:`models_dir`).
+    """Every person found in ``image`` (RGB uint8, ``(H, W, 3)``), the detector's most
+    confident first; each one's landmarks from its own region.  ``models``: a folder holding
+    the two model files (default :func:`models_dir`).  ``max_people``: default
+    :data:`~humocap.detect.blazepose.MAX_PEOPLE`.
 
-    BlazePose's detector is built for the most prominent person: in a crowd it often finds
-    one; pass ``box=`` to :func:`detect_pose` to choose another."""
+    BlazePose's detector finds the most prominent person; the others are found by blanking
+    out those already found and running it again (:meth:`BlazePose.people`).  Small or
+    heavily occluded people may still be missed: pass ``box=`` to :func:`detect_pose` for
+    one of them."""
     image = check_image(image)
     pipeline = default_pipeline(models)
-    people = pipeline.detect(image)
-    out = []
-    for person in people[:max_people]:
-        found = pipeline.landmarks(image, person.region())
-        if found.score >= min_presence:
-            out.append(PoseDetection.from_landmarks(found))
-    return out
+    people = pipeline.people(image, MAX_PEOPLE if max_people is None else max_people, min_presence)
+    return [PoseDetection.from_landmarks(found) for found in people]
 
 
 def detect_pose(image, *, box=None, min_presence: float = 0.5, models: str | None = None) -> PoseDetection | None:

@@ -44,7 +44,7 @@ from ..fit.landmarks import targets_from_mediapipe
 from .models import load_model
 
 __all__ = ["LANDMARK_NAMES", "COCO_FROM_BLAZEPOSE", "Region", "PersonBox", "Landmarks", "PoseDetection",
-           "BlazePose", "check_image", "default_pipeline"]
+           "BlazePose", "check_image", "default_pipeline", "MAX_PEOPLE"]
 
 #: MediaPipe Pose's 33 landmarks, in the model's order.
 LANDMARK_NAMES = (
@@ -68,6 +68,11 @@ NMS_IOU = 0.3
 ROI_SCALE = 1.25
 N_BODY = 33
 N_ALL = 39
+#: How many people :meth:`BlazePose.people` looks for by default.
+MAX_PEOPLE = 6
+#: A found person's box (of its landmarks) grows by this share of its longer side before
+#: it is blanked out for the next search.
+MASK_MARGIN = 0.15
 
 
 def check_image(image) -> np.ndarray:
@@ -349,6 +354,34 @@ class BlazePose:
             people.append(PersonBox(score, tuple(float(v) for v in box_px), letterbox.to_image(kp)))
         return people
 
+    def people(self, image: np.ndarray, max_people: int = MAX_PEOPLE, min_presence: float = 0.5) -> list[Landmarks]:
+        """Up to ``max_people`` people in ``image``, each one's landmarks from its own region.
+
+        BlazePose's detector is built for the most prominent person: on a crowd its SSD
+        gives one detection after NMS.  So the search repeats: each person found (landmark
+        presence ≥ ``min_presence``) is blanked out of the detector's copy of the image (the
+        box of its visible landmarks, :data:`MASK_MARGIN` wider), and the detector runs
+        again, until it finds nobody new.  The landmark model always sees the image itself.
+        The first is the detector's most confident person (what :meth:`detect` gives first)."""
+        if isinstance(max_people, bool) or not isinstance(max_people, int) or max_people < 1:
+            raise HumocapError(f"max_people: expected a whole number >= 1, got {max_people!r}")
+        work = None
+        found: list[Landmarks] = []
+        for _ in range(max_people):
+            people = self.detect(image if work is None else work)
+            fresh = [p for p in people if not any(_inside_box(p.keypoints[0], _box(f)) for f in found)]
+            if not fresh:
+                break
+            one = self.landmarks(image, fresh[0].region())
+            if one.score < min_presence:
+                break
+            found.append(one)
+            work = image.copy() if work is None else work
+            h, w = image.shape[:2]
+            x0, y0, x1, y1 = _box(one)
+            work[max(int(y0), 0):min(int(math.ceil(y1)) + 1, h), max(int(x0), 0):min(int(math.ceil(x1)) + 1, w)] = 0
+        return found
+
     def landmarks(self, image: np.ndarray, region: Region) -> Landmarks:
         """The landmark model on ``region`` of ``image`` (step 3)."""
         x = region.sample(image, LANDMARK_SIZE, zero_border=False) * (1.0 / 255.0)
@@ -367,6 +400,21 @@ class BlazePose:
         wx, wy = world[:, 0].copy(), world[:, 1].copy()
         world[:, 0], world[:, 1] = c * wx - s * wy, s * wx + c * wy
         return Landmarks(points, _sigmoid(raw[:, 3]), _sigmoid(raw[:, 4]), world, flag, region)
+
+
+def _box(found: Landmarks) -> tuple[float, float, float, float]:
+    """The box of a person's visible landmarks (all of them when none is), widened by
+    :data:`MASK_MARGIN` of its longer side."""
+    pts = found.points[:N_BODY, :2]
+    seen = pts[found.visibility[:N_BODY] >= 0.5]
+    pts = seen if len(seen) >= 3 else pts
+    (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+    m = MASK_MARGIN * max(x1 - x0, y1 - y0)
+    return float(x0 - m), float(y0 - m), float(x1 + m), float(y1 + m)
+
+
+def _inside_box(point, box) -> bool:
+    return box[0] <= point[0] <= box[2] and box[1] <= point[1] <= box[3]
 
 
 _DEFAULT: dict[str, BlazePose] = {}

@@ -31,12 +31,13 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import HumocapError
-from ..fit import PoseFit, fit_pose
+from ..fit import PoseFit
 from ..fit.landmarks import MEDIAPIPE_TO_HANIM
 from ..interpolation import check_method
 from ..motion import KeyframeSet, Pose
 from ..skeleton import forward_kinematics
 from .blazepose import LANDMARK_NAMES
+from .propose import fit_landmarks
 from .store import Detections, Progress, track_video
 
 __all__ = ["Check", "Flag", "check_against_video", "key_from_detections", "BODY_PARTS",
@@ -288,30 +289,32 @@ def check_against_video(keys: KeyframeSet, video=None, method: str = "slerp", *,
 
 def key_from_detections(keys: KeyframeSet, detections: Detections, frame: int, *, method: str = "slerp",
                         camera: Camera | None = None, min_visibility: float = 0.5,
-                        init: Pose | None = None) -> PoseFit:
-    """A pose for a key at ``frame`` (one the check asks for): :func:`humocap.fit.fit_pose`
-    against the stored landmarks of that frame weighted by visibility, from ``init``
-    (default: the interpolated pose there; with no keys yet, fit_pose's own start), the
-    neighbouring keys ranking the depth alternatives.  The detector does not run again."""
+                        init: Pose | None = None, rank_by_world: bool = True) -> PoseFit:
+    """A pose for a key at ``frame`` from the stored detection there (the detector does not
+    run again), as :func:`humocap.detect.propose` poses one
+    (:func:`humocap.detect.propose.fit_landmarks`): with the frame's world landmarks (stored
+    since the detections file's version 2), the first pose from them, which also ranks the
+    depth branches; the landmarks weighted by visibility.  Without world landmarks (or
+    with ``rank_by_world=False``), the fit starts from ``init`` (default: the interpolated
+    pose there; with no keys yet, fit_pose's own start) and the neighbouring keys, at their
+    times, rank the depth alternatives."""
     frame = keys.check_frame(frame)
     cam = _camera(keys, camera)
     row = detections.index(frame)
     if row is None or not np.isfinite(detections.landmarks[row]).all():
         raise HumocapError(f"frame {frame}: no detection stored there (no person found, or not tracked)")
-    if init is None and keys.frames:
+    world = detections.world[row]
+    world = world if np.isfinite(world).all() else None
+    if init is None and keys.frames and (world is None or not rank_by_world):
         init = keys.interpolate(check_method(method), frames=[frame]).pose(0)
-    w, h = cam.size
-    targets, weights = {}, {}
-    for i, point in CHECKED_POINTS:
-        u, v = detections.landmarks[row, i]
-        vis = float(detections.visibility[row, i])
-        if vis >= min_visibility and -0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5:
-            targets[point] = (float(u), float(v))
-            weights[point] = vis
-    if len(targets) < 4:
-        raise HumocapError(f"frame {frame}: only {len(targets)} landmarks visible; pose this key by hand")
-    before = [keys[f] for f in keys.frames if f < frame][-1:]
-    after = [keys[f] for f in keys.frames if f > frame][:1]
-    return fit_pose(keys.skeleton, cam, targets, init=init, weights=weights,
-                    neighbours=before + after or None, alternatives=True)
-
+    before = [f for f in keys.frames if f < frame][-1:]
+    after = [f for f in keys.frames if f > frame][:1]
+    neighbours = [keys[f] for f in before + after]
+    times = [(f - frame) / keys.fps for f in before + after]
+    try:
+        fit, _, _ = fit_landmarks(keys.skeleton, cam, detections.landmarks[row], detections.visibility[row], world,
+                                  init=init, neighbours=neighbours or None, neighbour_times=times or None,
+                                  rank_by_world=rank_by_world, min_visibility=min_visibility)
+    except HumocapError as exc:
+        raise HumocapError(f"frame {frame}: {exc}") from None
+    return fit

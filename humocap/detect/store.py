@@ -18,7 +18,10 @@ detections file: :func:`save_detections`, :func:`load_detections`, and
 * ``landmarks``: ``(N, 33, 2)`` float64, pixels (camera.py's pixel centres), NaN where
   the tracker found no person;
 * ``visibility``: ``(N, 33)`` float64 in [0, 1], 0 where it found none;
-* ``score``: ``(N,)`` float64, the pose's presence score, 0 where it found none.
+* ``score``: ``(N,)`` float64, the pose's presence score, 0 where it found none;
+* ``world``: ``(N, 33, 3)`` float64, the world landmarks (metres, hip-centred, the
+  detector's camera axes: :mod:`humocap.detect.blazepose`), NaN where it found none or
+  they are not known (version 2; they give a proposal its first 3D pose and rank its depth branches).
 
 A file of another version, or of another video (fingerprint), is not an error of the file:
 :func:`cached_detections` says why it reruns the detector and overwrites it.  A file that
@@ -48,7 +51,7 @@ __all__ = ["Detections", "DetectionsCancelled", "FORMAT", "VERSION", "track_vide
 
 FORMAT = "humocap-detections"
 #: The detections file's version; a file of another version is rerun, not read.
-VERSION = 1
+VERSION = 2
 _N = len(LANDMARK_NAMES)
 
 #: ``progress(done, total)``; returning ``False`` stops the run.
@@ -83,19 +86,23 @@ class Detections:
     size: tuple[int, int] | None = None
     fps: float = 30.0
     smooth: bool = True
+    world: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         frames = np.asarray(self.frames)
         n = frames.shape[0] if frames.ndim == 1 else -1
+        if self.world is None:
+            object.__setattr__(self, "world", np.full((max(n, 0), _N, 3), np.nan))
         checks = (("frames", frames, (n,)), ("landmarks", self.landmarks, (n, _N, 2)),
-                  ("visibility", self.visibility, (n, _N)), ("score", self.score, (n,)))
+                  ("visibility", self.visibility, (n, _N)), ("score", self.score, (n,)),
+                  ("world", self.world, (n, _N, 3)))
         for name, a, shape in checks:
             if np.shape(a) != shape:
                 raise HumocapError(f"{name}: expected shape {shape}, got {np.shape(a)}")
         if frames.size and (not np.issubdtype(frames.dtype, np.integer) or np.any(np.diff(frames) <= 0)
                             or frames[0] < 0):
             raise HumocapError("frames: expected increasing frame indices >= 0")
-        for name in ("frames", "landmarks", "visibility", "score"):
+        for name in ("frames", "landmarks", "visibility", "score", "world"):
             a = np.array(getattr(self, name), dtype=np.int64 if name == "frames" else np.float64)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -151,12 +158,13 @@ def track_video(video, frames: Iterable[int] | None = None, *, fps: float = 30.0
     landmarks = np.full((total, _N, 2), np.nan)
     visibility = np.zeros((total, _N))
     score = np.zeros(total)
+    world = np.full((total, _N, 3), np.nan)
     size = None
     fingerprint = _video_fingerprint(video)
 
     def result(n: int) -> Detections:
         return Detections(np.array(order[:n], dtype=np.int64), landmarks[:n], visibility[:n], score[:n],
-                          fingerprint, n_video, size, float(fps), bool(smooth))
+                          fingerprint, n_video, size, float(fps), bool(smooth), world[:n])
 
     previous = None
     for done, (f, image) in enumerate(zip(order, video.frames(order)), start=1):
@@ -170,6 +178,7 @@ def track_video(video, frames: Iterable[int] | None = None, *, fps: float = 30.0
             landmarks[done - 1] = found.landmarks
             visibility[done - 1] = found.visibility
             score[done - 1] = found.score
+            world[done - 1] = found.world
         if progress is not None and progress(done, total) is False:
             raise DetectionsCancelled(f"stopped after {done} of {total} frames", result(done))
     return result(total)
@@ -191,7 +200,8 @@ def save_detections(detections: Detections, path: str | os.PathLike) -> Path:
         raise HumocapError(f"detections: expected Detections, got {type(detections).__name__}")
     buffer = io.BytesIO()
     np.savez(buffer, meta=np.array(json.dumps(detections.to_dict())), frames=detections.frames,
-             landmarks=detections.landmarks, visibility=detections.visibility, score=detections.score)
+             landmarks=detections.landmarks, visibility=detections.visibility, score=detections.score,
+             world=detections.world)
     atomic_write_bytes(path, buffer.getvalue())
     return Path(path)
 
@@ -277,6 +287,7 @@ def load_detections(path: str | os.PathLike, *, fingerprint: str | None = None) 
             landmarks = _array(path, archive, "landmarks", (n, _N, 2), "f")
             visibility = _array(path, archive, "visibility", (n, _N), "f")
             score = _array(path, archive, "score", (n,), "f")
+            world = _array(path, archive, "world", (n, _N, 3), "f")
         except (ValueError, zipfile.BadZipFile, OSError) as exc:
             if isinstance(exc, HumocapError):
                 raise
@@ -291,8 +302,12 @@ def load_detections(path: str | os.PathLike, *, fingerprint: str | None = None) 
         raise FileFormatError(path, "expected values in [0, 1]", field="visibility")
     if not np.all(np.isfinite(score)):
         raise FileFormatError(path, "expected finite values", field="score")
+    known = np.isfinite(world).all(axis=(1, 2))
+    if np.any(~known & np.isfinite(world).any(axis=(1, 2))) or np.any(known & ~found):
+        raise FileFormatError(path, "expected each frame's world landmarks all finite or all NaN, and NaN "
+                              "where the frame has no landmarks", field="world")
     return Detections(frames.astype(np.int64), landmarks, visibility, score, meta.get("fingerprint"), n_video,
-                      None if size is None else (size[0], size[1]), float(fps), meta["smooth"])
+                      None if size is None else (size[0], size[1]), float(fps), meta["smooth"], world)
 
 
 def cached_detections(video, path: str | os.PathLike, frames: Iterable[int] | None = None, *,
