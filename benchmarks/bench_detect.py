@@ -18,7 +18,20 @@ process's CPU time, for the interpreter on 1 and 2 threads; and the stages (the 
 resampling, the landmark model, the detector's whole stage).  The machine's load average is
 printed beside them: on a shared machine, wall time measures the load as much as the code.
 
-Run:  PYTHONPATH=. python benchmarks/bench_detect.py [--frames N] [--write]
+**Proposals in 3D.**  The four-camera clip (``../shared/data/video/pose2sim_single_person``):
+the tracker in all four views, triangulated (:func:`humocap.triangulation.triangulate_landmarks`)
+is the 3D reference.  :func:`humocap.detect.propose` on cam01's frames (every 5th) with the
+world landmarks ranking the depth branches and without (the fit's own ranking), and with
+the fit's drag prior (0.03) instead of :data:`~humocap.detect.propose.PROPOSAL_PRIOR`: the
+share of limbs (thighs, shanks, upper arms, forearms, feet) on the reference's depth branch
+(the end farther along its camera ray than the joint, or nearer; also over the limbs at
+least 15° out of the image plane, where the branch is not a coin toss), PA-MPJPE (mm, the
+20 mapped points, similarity-aligned) and the reprojection RMS.  The humanoid is sized
+to the reference's limb lengths.  The reference shares cam01's detections with the
+proposals (one of its four views).  Then the street clip's proposals (every 10th frame):
+their reprojection RMS against the shared MediaPipe landmarks.
+
+Run:  PYTHONPATH=. python benchmarks/bench_detect.py [--frames N] [--only proposals] [--write]
 """
 
 from __future__ import annotations
@@ -46,6 +59,7 @@ CLIP = DATA / "video" / "openpose_examples_media_video.avi"
 REFERENCE = DATA / "video" / "openpose_examples_media_video_mediapipe.json"
 COCO = DATA / "images" / "coco_gt"
 HEADING = "## Detector: BlazePose against MediaPipe 0.10.21, COCO PCK, speed (bench_detect.py)"
+PROPOSALS_HEADING = "## Detector: proposals in 3D and on the street clip (bench_detect.py)"
 
 
 def load() -> str:
@@ -155,10 +169,130 @@ def speed(frames, body, failed):
         failed.append(f"speed: {best:.1f} ms per frame at 1280×720 (target <= 20 ms on 2 cores; {load()})")
 
 
+LIMBS = (("l_hip", "l_knee"), ("l_knee", "l_ankle"), ("r_hip", "r_knee"), ("r_knee", "r_ankle"),
+         ("l_shoulder", "l_elbow"), ("l_elbow", "l_wrist"), ("r_shoulder", "r_elbow"), ("r_elbow", "r_wrist"),
+         ("l_ankle", "l_digit2_pt"), ("r_ankle", "r_digit2_pt"))
+
+
+def _far(points, a, b, centre):
+    """(end farther along its ray than the joint, |cos| of the segment to the ray)."""
+    d = points[b] - centre
+    d = d / np.linalg.norm(d)
+    seg = points[b] - points[a]
+    return bool(seg @ d > 0), float(abs(seg @ d) / np.linalg.norm(seg))
+
+
+def pa_mpjpe(x, y):
+    """Mean distance after the similarity (rotation, translation, scale) that best aligns x to y."""
+    ok = np.isfinite(x).all(1) & np.isfinite(y).all(1)
+    x, y = x[ok] - x[ok].mean(0), y[ok] - y[ok].mean(0)
+    u, sv, vt = np.linalg.svd(x.T @ y)
+    d = np.eye(3)
+    d[2, 2] = np.sign(np.linalg.det(u @ vt))
+    r = u @ d @ vt
+    scale = (sv * np.diag(d)).sum() / (x ** 2).sum()
+    return float(np.mean(np.linalg.norm(scale * x @ r - y, axis=1)))
+
+
+def proposals(body, failed, step=5):
+    from humocap import Skeleton, calibration
+    from humocap.detect import default_pipeline, propose
+    from humocap.fit.landmarks import MEDIAPIPE_TO_HANIM
+    from humocap.motion import Pose
+    from humocap.rig import Rig
+    from humocap.skeleton import forward_kinematics
+    from humocap.triangulation import triangulate_landmarks
+
+    clip = DATA / "video" / "pose2sim_single_person"
+    names = ["cam01", "cam02", "cam03", "cam04"]
+    rig = Rig(clip / "Calib.qca.txt", {n: clip / f"{n}.mp4" for n in names}, fit="letterbox")
+    cameras = calibration.y_up(rig.cameras)
+    markers = triangulate_landmarks(cameras, rig.track(), LANDMARK_NAMES, MEDIAPIPE_TO_HANIM)
+    truth, points = markers.points, list(markers.names)
+    at = {n: i for i, n in enumerate(points)}
+    rest = Skeleton.humanoid(1.75)
+    _, tf = forward_kinematics(rest, np.zeros(3), Pose.rest(rest).rotations)
+    p0 = rest.point_positions(tf)
+    length = sum(np.linalg.norm(p0[rest.point_names.index(a)] - p0[rest.point_names.index(b)]) for a, b in LIMBS[:8])
+    measured = sum(np.nanmedian(np.linalg.norm(truth[:, at[a]] - truth[:, at[b]], axis=1)) for a, b in LIMBS[:8])
+    height = 1.75 * measured / length
+    skeleton = Skeleton.humanoid(round(height, 2))
+    camera = cameras["cam01"]
+    pipeline = default_pipeline()
+    variants = {"world landmarks rank, prior 1.0 (the default)": dict(),
+                "the fit's own ranking (limits, prior), prior 1.0": dict(rank_by_world=False),
+                "world landmarks rank, drag prior 0.03": dict(prior=0.03),
+                "the fit's own ranking, drag prior 0.03 (before)": dict(rank_by_world=False, prior=0.03)}
+    rows = {k: [] for k in variants}
+    start_pa = []
+    for f in range(0, len(rig), step):
+        image = rig.frame("cam01", f)
+        ref = {n: truth[f, at[n]] for n in points}
+        for name, kw in variants.items():
+            got = propose(skeleton, camera, image, pipeline=pipeline, **kw)
+            for pose, keep in ((got.fit.pose, True), (got.start, name.endswith("(the default)"))):
+                if not keep:
+                    continue
+                _, tf = forward_kinematics(skeleton, pose.root_position, pose.rotations)
+                pts = skeleton.point_positions(tf)
+                ours = {n: pts[skeleton.point_names.index(n)] for n in points}
+                pa = pa_mpjpe(np.array([ours[n] for n in points]), np.array([ref[n] for n in points])) * 1e3
+                if pose is got.start:
+                    start_pa.append(pa)
+                    continue
+                right = total = right_clear = clear = 0
+                for a, b in LIMBS:
+                    if not (np.isfinite(ref[a]).all() and np.isfinite(ref[b]).all()):
+                        continue
+                    true_far, cos = _far(ref, a, b, camera.position)
+                    ours_far, _ = _far(ours, a, b, camera.position)
+                    total += 1
+                    right += true_far == ours_far
+                    if cos > np.sin(np.radians(15)):
+                        clear += 1
+                        right_clear += true_far == ours_far
+                rows[name].append((right, total, right_clear, clear, pa, got.fit.rms_px))
+    n = len(range(0, len(rig), step))
+    body += ["### Proposals in 3D: the four-camera clip, cam01, against the triangulated reference", "",
+             f"{n} frames (every {step}th of {len(rig)}), humanoid of {round(height, 2)} m "
+             f"(sized to the reference's limbs); the reference reprojects to a median of "
+             f"{markers.triangulation.median_px():.1f} px.", "",
+             "| proposal | limbs on the true branch | … of those ≥ 15° out of the image plane | "
+             "PA-MPJPE median (mean) | reprojection RMS median |", "|---|---|---|---|---|"]
+    for name, r in rows.items():
+        a = np.array(r, float)
+        body.append(f"| {name} | {a[:, 0].sum() / a[:, 1].sum():.1%} ({int(a[:, 0].sum())}/{int(a[:, 1].sum())}) "
+                    f"| {a[:, 2].sum() / a[:, 3].sum():.1%} ({int(a[:, 2].sum())}/{int(a[:, 3].sum())}) "
+                    f"| {np.median(a[:, 4]):.0f} mm ({a[:, 4].mean():.0f}) | {np.median(a[:, 5]):.2f} px |")
+    body += [f"| the first pose alone (world landmarks by bone directions, no fit) | | | "
+             f"{np.median(start_pa):.0f} mm ({np.mean(start_pa):.0f}) | |", ""]
+    # the street clip: reprojection RMS against the shared MediaPipe landmarks
+    from humocap.camera import Camera
+    reference = np.array(json.loads(REFERENCE.read_text())["frames"], dtype=float)
+    street_skeleton, street_camera = Skeleton.humanoid(1.65), Camera.default(1280, 720)
+    rms, rms_ref = [], []
+    prev = None
+    with VideoSource(CLIP) as video:
+        for f in range(0, len(video), 10):
+            got = propose(street_skeleton, street_camera, video[f], init=prev, pipeline=pipeline)
+            prev = got.fit.pose
+            rms.append(got.fit.rms_px)
+            _, tf = forward_kinematics(street_skeleton, prev.root_position, prev.rotations)
+            uv = street_camera.project(street_skeleton.point_positions(tf))
+            e = [np.linalg.norm(uv[street_skeleton.point_names.index(p)] - reference[f, LANDMARK_NAMES.index(k), :2])
+                 for k, p in MEDIAPIPE_TO_HANIM.items() if reference[f, LANDMARK_NAMES.index(k), 3] >= 0.5]
+            rms_ref.append(float(np.sqrt(np.mean(np.square(e)))))
+    body += ["### Proposals on the street clip (every 10th frame, each from the previous one's pose)", "",
+             f"Reprojection RMS against the detector's own landmarks: median {np.median(rms):.2f} px "
+             f"(max {np.max(rms):.2f}); against the shared MediaPipe landmarks (visibility ≥ 0.5): median "
+             f"{np.median(rms_ref):.2f} px (max {np.max(rms_ref):.2f}), {len(rms)} frames.", ""]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=None, help="frames of the clip (default all 205)")
     ap.add_argument("--write", action="store_true", help="write the section of benchmarks/RESULTS.md")
+    ap.add_argument("--only", choices=("proposals",), default=None, help="only the proposals' 3D part")
     args = ap.parse_args(argv)
     with VideoSource(CLIP) as video:
         n = len(video) if args.frames is None else min(args.frames, len(video))
@@ -169,14 +303,20 @@ def main(argv=None) -> int:
     body = [machine_info(f"ai-edge-litert {version}, numpy {np.__version__}"), "",
             f"At the start: {load()}.", ""]
     failed: list[str] = []
-    street(frames, reference, BlazePose(), body, failed)
-    coco(body, failed)
-    speed(frames, body, failed)
-    body.append(f"At the end: {load()}.  Command: `PYTHONPATH=. python benchmarks/bench_detect.py --write`.")
-    body += [""] + ([f"**Not met:** {f}." for f in failed] or ["All targets met (a person in every frame, "
-                                                                "median <= 4 px, single-person PCK@0.2 >= 0.9, "
-                                                                "<= 20 ms per frame)."])
-    publish(HEADING, body, failed, args.write)
+    if args.only is None:
+        street(frames, reference, BlazePose(), body, failed)
+        coco(body, failed)
+        speed(frames, body, failed)
+        body.append(f"At the end: {load()}.  Command: `PYTHONPATH=. python benchmarks/bench_detect.py --write`.")
+        body += [""] + ([f"**Not met:** {f}." for f in failed] or ["All targets met (a person in every frame, "
+                                                                    "median <= 4 px, single-person PCK@0.2 >= 0.9, "
+                                                                    "<= 20 ms per frame)."])
+        publish(HEADING, body, failed, args.write)
+    body = [machine_info(f"ai-edge-litert {version}, numpy {np.__version__}"), "", f"At the start: {load()}.", ""]
+    proposals(body, [])
+    body.append(f"At the end: {load()}.  Command: `PYTHONPATH=. python benchmarks/bench_detect.py "
+                "--only proposals --write` (no target in the issue: a measurement).")
+    publish(PROPOSALS_HEADING, body, [], args.write)
     return 0
 
 
