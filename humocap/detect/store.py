@@ -137,14 +137,15 @@ def _video_fingerprint(video) -> str | None:
 
 
 def track_video(video, frames: Iterable[int] | None = None, *, fps: float = 30.0, smooth: bool = True,
-                progress: Progress | None = None, tracker=None) -> Detections:
+                progress: Progress | None = None, tracker=None, models=None) -> Detections:
     """The tracker (:class:`humocap.detect.PoseTracker`) over ``frames`` of ``video`` (a
     :class:`humocap.video.VideoSource`, or anything with ``frames(indices)``, ``len`` and
     ``fingerprint``), in order; default every frame.  ``fps``: the tracker's time step
     (its One-Euro filter depends on it).
 
     ``progress(done, total)`` is called after each frame; when it returns ``False`` the run
-    stops with :class:`DetectionsCancelled` (holding the frames done)."""
+    stops with :class:`DetectionsCancelled` (holding the frames done).  ``models``: the folder
+    of the model files (default :func:`humocap.detect.models_dir`)."""
     if progress is not None and not callable(progress):
         raise HumocapError(f"progress: expected a callable or None, got {progress!r}")
     n_video = len(video)
@@ -153,7 +154,7 @@ def track_video(video, frames: Iterable[int] | None = None, *, fps: float = 30.0
         raise HumocapError(f"frames: expected frames 0 to {n_video - 1} of the video, got {order[0]}–{order[-1]}")
     if tracker is None:
         from .track import PoseTracker
-        tracker = PoseTracker(fps=fps, smooth=smooth)
+        tracker = PoseTracker(fps=fps, smooth=smooth, models_dir=models)
     total = len(order)
     landmarks = np.full((total, _N, 2), np.nan)
     visibility = np.zeros((total, _N))
@@ -312,14 +313,15 @@ def load_detections(path: str | os.PathLike, *, fingerprint: str | None = None) 
 
 def cached_detections(video, path: str | os.PathLike, frames: Iterable[int] | None = None, *,
                       fps: float = 30.0, smooth: bool = True, progress: Progress | None = None,
-                      say: Callable[[str], object] | None = print) -> Detections:
+                      say: Callable[[str], object] | None = print, models=None) -> Detections:
     """The detections of ``frames`` of ``video`` from the file at ``path`` when it holds
     them for this video (same fingerprint and version, the frames covered, the same tracker
     settings); otherwise the tracker runs (:func:`track_video`) and the file is written.
 
     ``say(message)`` is told why the detector reruns (another version, another video, frames
     not covered); None keeps quiet.  A malformed file raises FileFormatError (delete it to
-    rerun).  ``path``: the detections file (:func:`detections_path` of the key file)."""
+    rerun).  ``path``: the detections file (:func:`detections_path` of the key file);
+    ``models``: the model files' folder for the tracker."""
     path = Path(path)
     wanted = list(range(len(video))) if frames is None else sorted({int(f) for f in frames})
     fingerprint = _video_fingerprint(video)
@@ -338,6 +340,6 @@ def cached_detections(video, path: str | os.PathLike, frames: Iterable[int] | No
                 return found
     if why is not None and say is not None:
         say(why)
-    fresh = track_video(video, wanted, fps=fps, smooth=smooth, progress=progress)
+    fresh = track_video(video, wanted, fps=fps, smooth=smooth, progress=progress, models=models)
     save_detections(fresh, path)
     return fresh

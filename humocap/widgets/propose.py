@@ -2,11 +2,15 @@
 
 One job: the buttons of issue 11 in the editor, all driving :mod:`humocap.detect`:
 
-* **Propose** poses the current frame from the detector: from the stored detections beside
-  the key file (:func:`humocap.detect.detections_path`) when they cover the frame
-  (:func:`~humocap.detect.key_from_detections`), else by running it on the frame
-  (:func:`~humocap.detect.propose`, from the pose shown, the neighbouring keys ranking the
-  depth alternatives);
+* **Propose** poses the current frame from the tracker's detection of it, the one the check
+  measures against: from the stored detections beside the key file
+  (:func:`humocap.detect.detections_path`) when they cover the frame, else the tracker
+  runs first (over the keys' span stretched to the frame, or the second before it without
+  keys; kept in the file), then :func:`~humocap.detect.key_from_detections` (the world
+  landmarks give the first pose and rank the depth branches).  Not a fresh single-image
+  detection: on the street clip that takes another person in some frames, and where it
+  does not it differs from the tracker (frame 90: the wrist 37 px apart), so a proposed
+  key would be flagged by the check at once;
 * **Propose all keys** tracks the person from the first key to the last
   (:func:`~humocap.detect.cached_detections`: the file is written, and reused), with a
   progress bar and **Cancel**, then re-poses every key from its frame's landmarks;
@@ -209,7 +213,8 @@ class EditorProposals:
         notes = []
         try:
             return detect.cached_detections(self.video, self._detections_file(), frames, fps=float(self.keys.fps),
-                                            progress=self._progress("detecting"), say=notes.append)
+                                            progress=self._progress("detecting"), say=notes.append,
+                                            models=self.detect_models)
         except detect.DetectionsCancelled as exc:
             raise _Cancelled from exc
 
@@ -234,28 +239,33 @@ class EditorProposals:
         return targets, confidence
 
     # ------------------------------------------------------------------ the jobs
+    def _propose_span(self, frame: int) -> list[int]:
+        """The frames to track for a proposal at ``frame``: the keys' span stretched to it
+        (what the check tracks, so the two see the same detection), or without keys the
+        second before it (the tracker's region and smoothing settle on the person)."""
+        keys = [f for f in self.keys.frames if f < len(self.video)]
+        if keys:
+            return list(range(min(keys[0], frame), max(keys[-1], frame) + 1))
+        warm_up = max(int(round(float(self.keys.fps))), 1)
+        return list(range(max(frame - warm_up, 0), frame + 1))
+
     def _propose_frame(self, frame: int, *, run_detector: bool) -> str:
         detect = _detect()
         s = self.session
         stored = self._stored(frame)
-        if stored is not None:
-            fit = detect.key_from_detections(self.keys, stored, frame, method=s.method, init=s.pose,
-                                             min_visibility=MIN_VISIBILITY)
-            row = stored.index(frame)
-            targets, confidence = self._marks(stored.landmarks[row], stored.visibility[row])
-            how = "from the stored detections"
-        elif run_detector:
-            image = self.video.frame(frame)
-            neighbours = [self.keys[f] for f in (s.previous_key(), s.next_key()) if f is not None]
-            pipeline = detect.default_pipeline(self.detect_models)
-            found = detect.propose(self.skeleton, self.camera, image, init=s.pose, neighbours=neighbours or None,
-                                   min_visibility=MIN_VISIBILITY, pipeline=pipeline)
-            fit = found.fit
-            targets, confidence = self._marks(found.detection.landmarks, found.detection.visibility)
-            how = f"detector: {found.chosen}"
-        else:
+        how = "from the stored detections"
+        if stored is None and run_detector:
+            stored = self._tracked(self._propose_span(frame))
+            how = "tracked now, kept beside the key file"
+        if stored is None or stored.index(frame) is None or not stored.found[stored.index(frame)]:
+            if run_detector:
+                raise HumocapError(f"frame {frame}: no person found there by the tracker; pose this key by hand")
             raise HumocapError(f"frame {frame}: no stored detection here; run Check in-betweens or "
                                "Propose all keys first (or Propose, which runs the detector on this frame)")
+        fit = detect.key_from_detections(self.keys, stored, frame, method=s.method, init=s.pose,
+                                         min_visibility=MIN_VISIBILITY)
+        row = stored.index(frame)
+        targets, confidence = self._marks(stored.landmarks[row], stored.visibility[row])
         self._apply(frame, fit.pose, targets, confidence)
         return (f"frame {frame}: proposed ({how}), {len(targets)} landmarks as targets, RMS {fit.rms_px:.1f} px; "
                 "drag a handle to correct it, undo to go back")
