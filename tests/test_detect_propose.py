@@ -77,3 +77,23 @@ def test_the_camera_must_fit_the_image(frames, scene):
     skeleton, _ = scene
     with pytest.raises(HumocapError, match="Camera.scaled"):
         propose_pose(skeleton, Camera.default(640, 360), frames[0])
+
+
+def test_the_world_landmarks_decide_the_depth_branches(proposal):
+    """Each limb's two branches are ranked against the first pose (from the world landmarks):
+    where they differ clearly in their angle to it, the fitted pose is on the nearer one."""
+    assert proposal.ranked_by == "world landmarks"
+    judged = 0
+    for limb, (best, other) in proposal.fit.alternatives.items():
+        if abs(best.neighbours_deg - other.neighbours_deg) < 30.0:
+            continue                                   # nearly square to the ray: both alike
+        judged += 1
+        current = best if best.current else other
+        assert current.neighbours_deg <= min(best.neighbours_deg, other.neighbours_deg), limb
+    assert judged >= 3
+
+
+def test_without_the_world_ranking_it_says_what_ranked(frames, scene):
+    got = propose(*scene, frames[0], rank_by_world=False)
+    assert got.ranked_by == "limits and prior"
+    assert all(np.isnan(a.neighbours_deg) for alts in got.fit.alternatives.values() for a in alts)

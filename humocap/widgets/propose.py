@@ -5,8 +5,8 @@ One job: the buttons of issue 11 in the editor, all driving :mod:`humocap.detect
 * **Propose** poses the current frame from the tracker's detection of it, the one the check
   measures against: from the stored detections beside the key file
   (:func:`humocap.detect.detections_path`) when they cover the frame, else the tracker
-  runs first (over the keys' span stretched to the frame, or the second before it without
-  keys; kept in the file), then :func:`~humocap.detect.key_from_detections` (the world
+  runs first (over a short clip whole, else the keys' span stretched to the frame, or the
+  second before it without keys; kept in the file), then :func:`~humocap.detect.key_from_detections` (the world
   landmarks give the first pose and rank the depth branches).  Not a fresh single-image
   detection: on the street clip that takes another person in some frames, and where it
   does not it differs from the tracker (frame 90: the wrist 37 px apart), so a proposed
@@ -38,10 +38,14 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 
-__all__ = ["EditorProposals", "MIN_VISIBILITY"]
+__all__ = ["EditorProposals", "MIN_VISIBILITY", "SHORT_CLIP_FRAMES"]
 
 #: A landmark at least this visible becomes a target (the detector's own threshold).
 MIN_VISIBILITY = 0.5
+
+#: A clip of at most this many frames is tracked whole on the first Propose (a few seconds),
+#: so that the proposals of its other keys, and the check, reuse the file.
+SHORT_CLIP_FRAMES = 300
 
 
 class _Cancelled(Exception):
@@ -240,9 +244,12 @@ class EditorProposals:
 
     # ------------------------------------------------------------------ the jobs
     def _propose_span(self, frame: int) -> list[int]:
-        """The frames to track for a proposal at ``frame``: the keys' span stretched to it
-        (what the check tracks, so the two see the same detection), or without keys the
-        second before it (the tracker's region and smoothing settle on the person)."""
+        """The frames to track for a proposal at ``frame``: a short clip whole
+        (:data:`SHORT_CLIP_FRAMES`); else the keys' span stretched to it (what the check
+        tracks, so the two see the same detection), or without keys the second before it
+        (the tracker's region and smoothing settle on the person)."""
+        if len(self.video) <= SHORT_CLIP_FRAMES:
+            return list(range(len(self.video)))
         keys = [f for f in self.keys.frames if f < len(self.video)]
         if keys:
             return list(range(min(keys[0], frame), max(keys[-1], frame) + 1))

@@ -19,19 +19,22 @@
 # humanoid on a few **key frames**. No markers, no special clothing, no camera calibration.
 #
 # 1. open a video (here the built-in demo clip, made by humocap itself on first use),
-# 2. pose the model on key frames with the sliders (the pose is recorded as the frame's key
-#    and autosaved),
+# 2. pose the model on key frames: **Propose** first (the offline detector puts the humanoid
+#    on the person), the **handles** to correct what it got wrong, the **sliders** for fine
+#    tuning (each key is recorded and autosaved),
 # 3. save, close and reopen: the session comes back as it was,
 # 4. replay the interpolated motion over the video,
 # 5. export an overlay video.
 #
-# **How to pose.** Pick a frame where a movement starts or ends (the method's rule), move the
-# *Body* sliders until the pelvis sits on the person's pelvis, then work outwards: torso,
-# head, upper arms, forearms, thighs, shins. Use *model opacity* to see the person through the
-# model, the *view* buttons to switch between the shaded model and a stick figure, and the 3D
-# view at the end to check depth from the side. Add keys where the motion changes, and an
-# extra key wherever a joint turns more than half a turn between two keys: the status line
-# warns you.
+# **How to pose a key.** Pick a frame where a movement starts or ends (the method's rule) and
+# press **Propose**: BlazePose (run offline, `humocap models install` fetches its two models
+# once) finds the person, the humanoid lands on its landmarks, and every landmark becomes a
+# handle's target. Where a handle is off the person, drag it there: the model follows through a
+# fit. Then fine-tune with the sliders, in body terms ("Left elbow · bend −"), and check depth in
+# the 3D view at the end. Add keys where the motion changes, and an extra key wherever a joint
+# turns more than half a turn between two keys: the status line warns you. **Check
+# in-betweens** then lists the frames where the interpolated model leaves the person (notebook
+# 05). Without the detector, pose from the rest pose with the handles and sliders (notebook 04).
 
 # %%
 from pathlib import Path
@@ -65,21 +68,89 @@ editor = PoseEditor(video, KEYS)
 editor
 
 # %% [markdown]
-# ## Posing a few keys
-# Normally you drag the sliders. So that this notebook also runs on its own, the next cell does
-# what a user would do: on sixteen frames it moves the sliders (the body position and every joint)
-# to values read off the clip, to the sliders' precision (5 mm, 0.5°). Each change is recorded as the
-# key of that frame and written to the key file at once.
+# ## Posing a few keys: Propose, then handles, then sliders
+# In the editor you press the buttons and drag with the mouse. So that this notebook also runs
+# on its own, the next cells do what a user would do, on sixteen frames (about four keys per
+# step cycle). **1. Propose** on each: the first press runs the detector's tracker over the
+# clip (a few seconds; the detections are kept beside the key file, and the check of the
+# in-betweens uses the same ones), then every key is fitted to its frame's landmarks, the
+# detector's world landmarks giving the first 3D pose and choosing each limb's depth.
+
+# %%
+KEY_FRAMES = [*range(0, 120, 8), 119]
+for frame in KEY_FRAMES:
+    editor.go_to(frame)
+    editor.propose(wait=True)             # what the "Propose" button does
+print(editor.notice)
+print("keys at frames", editor.keys.frames)
+editor.go_to(0)
+print(f"proposed: {len(editor.session.targets)} landmarks as targets on frame 0, "
+      f"RMS {editor.session.residuals().rms_px:.1f} px")
+
+# %% [markdown]
+# **2. The handles.** The detector is not always right: on this clip it puts the far (right)
+# hand, half hidden behind the body, 10–40 px away from where it is. A user sees that and drags
+# the handle onto the hand. Here the "user" knows where the person's points are (the demo clip
+# was rendered from a known motion, `demo_truth`): on every key the two handles farthest from
+# the person are dragged there. Each drag is one undo step; the other targets hold the rest of
+# the body in place.
 
 # %%
 from humocap.demo import demo_truth
+from humocap.skeleton import forward_kinematics
 
-truth = demo_truth().motion              # the motion the demo clip was made from
+truth = demo_truth()                     # the motion the demo clip was made from, its cameras
 sk = editor.skeleton
-for frame in [*range(0, 120, 8), 119]:    # about four keys per step cycle
+
+
+def points_at(pose, camera):
+    _, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
+    return dict(zip(sk.point_names, camera.project(sk.point_positions(tf))))
+
+
+drags = []
+for frame in KEY_FRAMES:
     editor.go_to(frame)
-    euler = np.degrees(truth.pose(frame).euler_angles(sk))
-    for axis, value in zip("xyz", truth.root_positions[frame]):
+    s = editor.session
+    person = points_at(truth.motion.pose(frame), truth.cameras[frame])   # where she is
+    model = points_at(s.pose, editor.camera)
+    off = {p: float(np.hypot(*(model[p] - person[p]))) for p in s.targets}
+    for point in sorted(off, key=off.get, reverse=True)[:2]:
+        s.drag(point, tuple(person[point]), final=True)                 # a drag, released there
+        drags.append((frame, point, off[point]))
+editor.go_to(0)
+print(f"{len(drags)} drags; the handles were {np.median([d for *_, d in drags]):.1f} px off (median), "
+      f"most often {max(set(p for _, p, _ in drags), key=[p for _, p, _ in drags].count)}")
+
+# %% [markdown]
+# How close are proposed and corrected keys to the truth? The demo clip's motion is known, so
+# we measure the joint positions of the slerp in-betweens on every frame: absolute (the depth
+# of the whole body from one camera is the least certain) and relative to the pelvis.
+
+# %%
+def joint_errors(keys):
+    motion = keys.interpolate("slerp")
+    ours, true = motion.joint_positions(), truth.motion.joint_positions()
+    absolute = np.linalg.norm(ours - true, axis=-1)
+    relative = np.linalg.norm((ours - ours[:, :1]) - (true - true[:, :1]), axis=-1)
+    return 1000 * absolute.mean(), 1000 * relative.mean()
+
+
+print("proposed and corrected keys, slerp — joint position error mean {:.0f} mm, "
+      "{:.0f} mm relative to the pelvis".format(*joint_errors(editor.keys)))
+
+# %% [markdown]
+# **3. The sliders, for fine tuning.** What one image leaves open (the depth of the whole body,
+# a twist about a bone) is set with the sliders, in body terms; the targets stay and the
+# status line shows the residual a slider move causes. Here the "user" sets them to the values
+# read off the clip, to the sliders' precision (5 mm, 0.5°); each change is recorded as the
+# key of that frame and written to the key file at once.
+
+# %%
+for frame in KEY_FRAMES:
+    editor.go_to(frame)
+    euler = np.degrees(truth.motion.pose(frame).euler_angles(sk))
+    for axis, value in zip("xyz", truth.motion.root_positions[frame]):
         editor.sliders[f"HumanoidRoot.t{axis}"].value = round(float(value), 3)   # 5 mm steps
     for j, joint in enumerate(sk.joint_names):
         for k, axis in enumerate(sk.euler_orders[j].lower()):
@@ -87,17 +158,19 @@ for frame in [*range(0, 120, 8), 119]:    # about four keys per step cycle
 editor.wait()
 print("keys at frames", editor.keys.frames)
 print("warnings:", [str(w) for w in editor.keys.check()] or "none")
+print("fine-tuned keys, slerp — joint position error mean {:.0f} mm, "
+      "{:.0f} mm relative to the pelvis".format(*joint_errors(editor.keys)))
 
 # %% [markdown]
 # ## How close are the keys to the truth?
-# The demo clip was rendered from a known motion, so we can measure what posing on sixteen key
-# frames (one every 8, about four per step) recovers: the joint positions of the interpolated motion against the truth, on every
-# frame.
+# What posing on sixteen key frames (one every 8, about four per step) recovers, by the method
+# of the in-betweens: the joint positions of the interpolated motion against the truth, on
+# every frame.
 
 # %%
 for method in ("slerp", "euler", "spline"):
     motion = editor.keys.interpolate(method)
-    err = np.linalg.norm(motion.joint_positions() - truth.joint_positions(), axis=-1)
+    err = np.linalg.norm(motion.joint_positions() - truth.motion.joint_positions(), axis=-1)
     print(f"{method:>7}: joint position error mean {1000 * err.mean():.1f} mm, max {1000 * err.max():.1f} mm")
 
 # %% [markdown]
