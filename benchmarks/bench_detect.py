@@ -266,26 +266,79 @@ def proposals(body, failed, step=5):
                     f"| {np.median(a[:, 4]):.0f} mm ({a[:, 4].mean():.0f}) | {np.median(a[:, 5]):.2f} px |")
     body += [f"| the first pose alone (world landmarks by bone directions, no fit) | | | "
              f"{np.median(start_pa):.0f} mm ({np.mean(start_pa):.0f}) | |", ""]
-    # the street clip: reprojection RMS against the shared MediaPipe landmarks
+    street_proposals(body, pipeline)
+
+
+def _rms_to(skeleton, camera, pose, rows) -> float:
+    """RMS px of the pose's mapped points to landmark rows (33, ≥4: u, v, ..., visibility ≥ 0.5)."""
+    from humocap.fit.landmarks import MEDIAPIPE_TO_HANIM
+    from humocap.skeleton import forward_kinematics
+
+    _, tf = forward_kinematics(skeleton, pose.root_position, pose.rotations)
+    uv = camera.project(skeleton.point_positions(tf))
+    e = [np.linalg.norm(uv[skeleton.point_names.index(p)] - rows[LANDMARK_NAMES.index(k), :2])
+         for k, p in MEDIAPIPE_TO_HANIM.items() if rows[LANDMARK_NAMES.index(k), -1] >= 0.5]
+    return float(np.sqrt(np.mean(np.square(e))))
+
+
+def street_proposals(body, pipeline, every=10):
+    """The street clip: proposals from the tracker's detections (the editor's Propose) and
+    from fresh single-image detections, against the shared MediaPipe landmarks; and the
+    two detections of each frame against that reference."""
+    from humocap import KeyframeSet, Skeleton
     from humocap.camera import Camera
+    from humocap.detect import key_from_detections, propose, track_video
+
     reference = np.array(json.loads(REFERENCE.read_text())["frames"], dtype=float)
-    street_skeleton, street_camera = Skeleton.humanoid(1.65), Camera.default(1280, 720)
-    rms, rms_ref = [], []
-    prev = None
+    skeleton, camera = Skeleton.humanoid(1.65), Camera.default(1280, 720)
     with VideoSource(CLIP) as video:
-        for f in range(0, len(video), 10):
-            got = propose(street_skeleton, street_camera, video[f], init=prev, pipeline=pipeline)
-            prev = got.fit.pose
-            rms.append(got.fit.rms_px)
-            _, tf = forward_kinematics(street_skeleton, prev.root_position, prev.rotations)
-            uv = street_camera.project(street_skeleton.point_positions(tf))
-            e = [np.linalg.norm(uv[street_skeleton.point_names.index(p)] - reference[f, LANDMARK_NAMES.index(k), :2])
-                 for k, p in MEDIAPIPE_TO_HANIM.items() if reference[f, LANDMARK_NAMES.index(k), 3] >= 0.5]
-            rms_ref.append(float(np.sqrt(np.mean(np.square(e)))))
-    body += ["### Proposals on the street clip (every 10th frame, each from the previous one's pose)", "",
-             f"Reprojection RMS against the detector's own landmarks: median {np.median(rms):.2f} px "
-             f"(max {np.max(rms):.2f}); against the shared MediaPipe landmarks (visibility ≥ 0.5): median "
-             f"{np.median(rms_ref):.2f} px (max {np.max(rms_ref):.2f}), {len(rms)} frames.", ""]
+        tracked = track_video(video, fps=30.0)
+        keys = KeyframeSet(skeleton, 30.0, len(video), camera=camera.to_dict())
+        own, to_ref, fresh_ref = [], [], []
+        for f in range(0, len(video), every):
+            fit = key_from_detections(keys, tracked, f)
+            own.append(fit.rms_px)
+            to_ref.append(_rms_to(skeleton, camera, fit.pose, reference[f]))
+            try:
+                got = propose(skeleton, camera, video[f], pipeline=pipeline)
+            except Exception:        # noqa: BLE001 - nobody found: counted
+                fresh_ref.append(np.nan)
+                continue
+            fresh_ref.append(_rms_to(skeleton, camera, got.fit.pose, reference[f]))
+        # the detections themselves, every frame: the tracker's and a fresh one's
+        err_t, err_f, nobody = [], [], 0
+        for f in range(len(video)):
+            err_t.append(np.linalg.norm(tracked.landmarks[f] - reference[f, :, :2], axis=1))
+            people = pipeline.people(video[f])
+            if not people:
+                nobody += 1
+                err_f.append(np.full(33, np.nan))
+                continue
+            err_f.append(np.linalg.norm(people[0].points[:33, :2] - reference[f, :, :2], axis=1))
+    err_t, err_f = np.array(err_t), np.array(err_f)
+    other = np.nanmedian(err_f, axis=1) > 30.0
+    same = np.isfinite(err_f).all(axis=1) & ~other
+    lw = LANDMARK_NAMES.index("LEFT_WRIST")
+    fresh_ref = np.array(fresh_ref)
+    body += [f"### Proposals on the street clip (every {every}th frame) against the shared MediaPipe landmarks", "",
+             "| proposal | RMS to its own landmarks | RMS to MediaPipe's (visibility ≥ 0.5) |", "|---|---|---|",
+             f"| from the tracker's detections (the editor's Propose, `key_from_detections`) | median "
+             f"{np.median(own):.2f} px (max {np.max(own):.2f}) | median {np.median(to_ref):.2f} px "
+             f"(max {np.max(to_ref):.2f}) |",
+             f"| from a fresh single-image detection (`propose`, no init) | | median "
+             f"{np.nanmedian(fresh_ref):.2f} px; {int(np.sum(fresh_ref > 30))} of {len(fresh_ref)} frames over "
+             f"30 px, {int(np.isnan(fresh_ref).sum())} with nobody found |", "",
+             "**Tracker or fresh detection** (every frame, distance to MediaPipe 0.10.21's own output, itself a "
+             "tracker):", "",
+             "| | tracker (region from the previous frame, smoothed) | fresh detection (detector's first person) |",
+             "|---|---|---|",
+             f"| frames with a person | {int(tracked.found.sum())}/{len(err_t)} | {len(err_t) - nobody}/{len(err_t)} |",
+             f"| frames on another person (median > 30 px) | 0 | {int(other.sum())} |",
+             f"| median, all landmarks, frames where both are on the person | {np.median(err_t[same]):.2f} px "
+             f"| {np.median(err_f[same]):.2f} px |",
+             f"| median, left wrist, same frames | {np.median(err_t[same, lw]):.2f} px "
+             f"| {np.median(err_f[same, lw]):.2f} px |",
+             f"| frame 90, left wrist | {err_t[90, lw]:.1f} px | {err_f[90, lw]:.1f} px |", ""]
 
 
 def main(argv=None) -> int:

@@ -80,10 +80,10 @@ MAPPING = {
 
 #: The weight of a proposal's prior towards its first pose (from the world landmarks), px
 #: per radian (:func:`humocap.fit.fit_pose`'s ``prior``; its default 0.03 is for a drag).
-#: Measured on the four-camera clip against the triangulated reference (bench_detect.py):
-#: 0.03 → 154 mm PA-MPJPE at 3.5 px RMS, 1.0 → 119 mm at 3.6 px, 5.0 → 86 mm at 6.8 px: the
-#: 2D landmarks leave depth open, and a weak prior lets the fit trade the world landmarks'
-#: 3D for a pixel.
+#: Measured on the four-camera clip against the triangulated reference (bench_detect.py,
+#: 20 frames): 0.03 → 154 mm PA-MPJPE at 3.6 px RMS, 1.0 → 113 mm at 3.6 px (5.0 → 86 mm
+#: but 6.8 px, on 10 frames): the 2D landmarks leave depth open, and a weak prior lets the
+#: fit trade the world landmarks' 3D (104 mm alone) for a pixel.
 PROPOSAL_PRIOR = 1.0
 
 

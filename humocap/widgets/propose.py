@@ -8,9 +8,12 @@ One job: the buttons of issue 11 in the editor, all driving :mod:`humocap.detect
   runs first (over a short clip whole, else the keys' span stretched to the frame, or the
   second before it without keys; kept in the file), then :func:`~humocap.detect.key_from_detections` (the world
   landmarks give the first pose and rank the depth branches).  Not a fresh single-image
-  detection: on the street clip that takes another person in some frames, and where it
-  does not it differs from the tracker (frame 90: the wrist 37 px apart), so a proposed
-  key would be flagged by the check at once;
+  detection: against MediaPipe's own output on the street clip (itself a tracker) a fresh
+  detection finds nobody in 14 of 205 frames and another person in 32, and on the same
+  person lies a median 8.1 px off where the tracker lies 3.6 px (bench_detect.py).  At
+  frame 90, where the wrist moves 70 px in one frame, the fresh one is the nearer (the
+  tracker's region, carried from frame 89, leaves the wrist 45 px low, the fresh 21 px);
+  either way a proposal from another detection than the check's would be flagged by it;
 * **Propose all keys** tracks the person from the first key to the last
   (:func:`~humocap.detect.cached_detections`: the file is written, and reused), with a
   progress bar and **Cancel**, then re-poses every key from its frame's landmarks;
