@@ -1,7 +1,9 @@
 """The editor's Propose and the check see the same detection of a frame (issue 11).
 
-On the street clip, frame 90's left wrist is 37 px apart between a fresh single-image
-detection and the tracker's (its region from frame 89, One-Euro smoothing).  The check of the
+On the street clip, frame 90's left wrist is 37–45 px apart between a single-image detection
+and the tracker's (its region from frame 89, One-Euro smoothing): the wrist moves 70 px in
+that frame, and the tracker's region leaves it low (MediaPipe's own output agrees with the
+fresh one there; over the clip the tracker is the nearer, bench_detect.py).  The check of the
 in-betweens measures against the tracker; so Propose on a video frame poses the key from the
 tracker's detection too (stored beside the key file, tracked first when it is not), and a
 proposed key is not flagged by the check for a disagreement between two detectors."""
@@ -57,7 +59,7 @@ def test_propose_on_a_video_frame_takes_the_tracked_detection_the_check_uses(ed,
     row = stored.index(FRAME)
     targets = s.keys.targets(FRAME)
     assert targets["l_wrist"].uv == tuple(stored.landmarks[row, LW])
-    # a fresh single-image detection of the frame puts the wrist elsewhere (the 37 px)
+    # a fresh single-image detection of the frame puts the wrist elsewhere (the 37–45 px)
     fresh = detect_pose(street[FRAME])
     assert np.hypot(*(fresh.landmarks[LW] - stored.landmarks[row, LW])) > 20.0
     # the check measures the new key against the very targets it was fitted to
