@@ -144,7 +144,10 @@ print("proposed and corrected keys, slerp — joint position error mean {:.0f} m
 # a twist about a bone) is set with the sliders, in body terms; the targets stay and the
 # status line shows the residual a slider move causes. Here the "user" sets them to the values
 # read off the clip, to the sliders' precision (5 mm, 0.5°); each change is recorded as the
-# key of that frame and written to the key file at once.
+# key of that frame and written to the key file at once. The key-frame check may then warn
+# that a key lies several pixels from its pinned targets: the detector's landmarks are not
+# quite the humanoid's joint centres, and the sliders went past them to the truth. That is the
+# warning's job; in the editor you would unpin or clear those targets (or drag them again).
 
 # %%
 for frame in KEY_FRAMES:
