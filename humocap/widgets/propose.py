@@ -48,7 +48,7 @@ MIN_VISIBILITY = 0.5
 
 #: A clip of at most this many frames is tracked whole on the first Propose (a few seconds),
 #: so that the proposals of its other keys, and the check, reuse the file.
-SHORT_CLIP_FRAMES = 300
+SHORT_CLIP_FRAMES = 150
 
 
 class _Cancelled(Exception):
