@@ -394,7 +394,7 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
             self._on_frame(frame)
 
     def _on_frame(self, frame: int) -> None:
-        if self._closed:
+        if self._closed or self._syncing:      # the slider follows the session (undo, a job): no go_to
             return
         self._clear_notice()
         self.session.go_to(int(frame))
