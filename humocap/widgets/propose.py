@@ -2,11 +2,18 @@
 
 One job: the buttons of issue 11 in the editor, all driving :mod:`humocap.detect`:
 
-* **Propose** poses the current frame from the detector: from the stored detections beside
-  the key file (:func:`humocap.detect.detections_path`) when they cover the frame
-  (:func:`~humocap.detect.key_from_detections`), else by running it on the frame
-  (:func:`~humocap.detect.propose`, from the pose shown, the neighbouring keys ranking the
-  depth alternatives);
+* **Propose** poses the current frame from the tracker's detection of it, the one the check
+  measures against: from the stored detections beside the key file
+  (:func:`humocap.detect.detections_path`) when they cover the frame, else the tracker
+  runs first (over a short clip whole, else the keys' span stretched to the frame, or the
+  second before it without keys; kept in the file), then :func:`~humocap.detect.key_from_detections` (the world
+  landmarks give the first pose and rank the depth branches).  Not a fresh single-image
+  detection: against MediaPipe's own output on the street clip (itself a tracker) a fresh
+  detection finds nobody in 14 of 205 frames and another person in 32, and on the same
+  person lies a median 8.1 px off where the tracker lies 3.6 px (bench_detect.py).  At
+  frame 90, where the wrist moves 70 px in one frame, the fresh one is the nearer (the
+  tracker's region, carried from frame 89, leaves the wrist 45 px low, the fresh 21 px);
+  either way a proposal from another detection than the check's would be flagged by it;
 * **Propose all keys** tracks the person from the first key to the last
   (:func:`~humocap.detect.cached_detections`: the file is written, and reused), with a
   progress bar and **Cancel**, then re-poses every key from its frame's landmarks;
@@ -34,10 +41,14 @@ import numpy as np
 
 from ..errors import FileFormatError, HumocapError
 
-__all__ = ["EditorProposals", "MIN_VISIBILITY"]
+__all__ = ["EditorProposals", "MIN_VISIBILITY", "SHORT_CLIP_FRAMES"]
 
 #: A landmark at least this visible becomes a target (the detector's own threshold).
 MIN_VISIBILITY = 0.5
+
+#: A clip of at most this many frames is tracked whole on the first Propose (a few seconds),
+#: so that the proposals of its other keys, and the check, reuse the file.
+SHORT_CLIP_FRAMES = 150
 
 
 class _Cancelled(Exception):
@@ -209,7 +220,8 @@ class EditorProposals:
         notes = []
         try:
             return detect.cached_detections(self.video, self._detections_file(), frames, fps=float(self.keys.fps),
-                                            progress=self._progress("detecting"), say=notes.append)
+                                            progress=self._progress("detecting"), say=notes.append,
+                                            models=self.detect_models)
         except detect.DetectionsCancelled as exc:
             raise _Cancelled from exc
 
@@ -234,28 +246,36 @@ class EditorProposals:
         return targets, confidence
 
     # ------------------------------------------------------------------ the jobs
+    def _propose_span(self, frame: int) -> list[int]:
+        """The frames to track for a proposal at ``frame``: a short clip whole
+        (:data:`SHORT_CLIP_FRAMES`); else the keys' span stretched to it (what the check
+        tracks, so the two see the same detection), or without keys the second before it
+        (the tracker's region and smoothing settle on the person)."""
+        if len(self.video) <= SHORT_CLIP_FRAMES:
+            return list(range(len(self.video)))
+        keys = [f for f in self.keys.frames if f < len(self.video)]
+        if keys:
+            return list(range(min(keys[0], frame), max(keys[-1], frame) + 1))
+        warm_up = max(int(round(float(self.keys.fps))), 1)
+        return list(range(max(frame - warm_up, 0), frame + 1))
+
     def _propose_frame(self, frame: int, *, run_detector: bool) -> str:
         detect = _detect()
         s = self.session
         stored = self._stored(frame)
-        if stored is not None:
-            fit = detect.key_from_detections(self.keys, stored, frame, method=s.method, init=s.pose,
-                                             min_visibility=MIN_VISIBILITY)
-            row = stored.index(frame)
-            targets, confidence = self._marks(stored.landmarks[row], stored.visibility[row])
-            how = "from the stored detections"
-        elif run_detector:
-            image = self.video.frame(frame)
-            neighbours = [self.keys[f] for f in (s.previous_key(), s.next_key()) if f is not None]
-            pipeline = detect.default_pipeline(self.detect_models)
-            found = detect.propose(self.skeleton, self.camera, image, init=s.pose, neighbours=neighbours or None,
-                                   min_visibility=MIN_VISIBILITY, pipeline=pipeline)
-            fit = found.fit
-            targets, confidence = self._marks(found.detection.landmarks, found.detection.visibility)
-            how = f"detector: {found.chosen}"
-        else:
+        how = "from the stored detections"
+        if stored is None and run_detector:
+            stored = self._tracked(self._propose_span(frame))
+            how = "tracked now, kept beside the key file"
+        if stored is None or stored.index(frame) is None or not stored.found[stored.index(frame)]:
+            if run_detector:
+                raise HumocapError(f"frame {frame}: no person found there by the tracker; pose this key by hand")
             raise HumocapError(f"frame {frame}: no stored detection here; run Check in-betweens or "
                                "Propose all keys first (or Propose, which runs the detector on this frame)")
+        fit = detect.key_from_detections(self.keys, stored, frame, method=s.method, init=s.pose,
+                                         min_visibility=MIN_VISIBILITY)
+        row = stored.index(frame)
+        targets, confidence = self._marks(stored.landmarks[row], stored.visibility[row])
         self._apply(frame, fit.pose, targets, confidence)
         return (f"frame {frame}: proposed ({how}), {len(targets)} landmarks as targets, RMS {fit.rms_px:.1f} px; "
                 "drag a handle to correct it, undo to go back")
