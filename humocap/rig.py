@@ -201,6 +201,25 @@ class Rig:
         """Every camera's image at the rig's frame ``i``."""
         return {name: self.frame(name, i) for name in self.videos}
 
+    def views(self, targets: Mapping[str, object], weights: Mapping[str, object] | None = None) -> dict:
+        """The cameras with their targets for one pose on several views:
+        ``humocap.fit.fit_pose(skeleton, rig.views({"cam01": t1, "cam03": t3}))``.
+
+        ``targets`` maps camera name → that view's targets (its own pixels, as
+        :func:`~humocap.fit.fit_pose` takes them); ``weights`` likewise, optional.  Returns
+        name → ``(camera, targets)`` or ``(camera, targets, weights)``, in the rig's order
+        (cameras without targets left out).  Raises :class:`HumocapError` naming an
+        unknown camera."""
+        if not isinstance(targets, Mapping):
+            raise HumocapError(f"targets: expected a dict of camera name to targets, got {type(targets).__name__}")
+        weights = {} if weights is None else weights
+        for what, given in (("targets", targets), ("weights", weights)):
+            for n in given:
+                if n not in self.cameras:
+                    raise HumocapError(f"{what}: {n!r} is not one of the rig's cameras ({', '.join(self.names)})")
+        return {n: (self.cameras[n], targets[n]) + ((weights[n],) if n in weights else ())
+                for n in self.names if n in targets}
+
     # --------------------------------------------------------------- detection
     def track(self, *, smooth: bool = True, models_dir: str | os.PathLike | None = None,
               names: list[str] | None = None) -> dict[str, np.ndarray]:

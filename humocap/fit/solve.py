@@ -236,11 +236,11 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets=None, *, init: Pose | N
             if targets is None:
                 raise HumocapError("targets: expected a mapping of point names to (u, v) or an array (P, 2), "
                                    "got None (several views: give camera=[(camera, targets), ...])")
-            camera = [(camera, targets)]
+            camera, targets = [(camera, targets)], None
         elif not views.is_views(camera):
             raise HumocapError(f"camera: expected a humocap.camera.Camera (with targets) or views, a mapping "
                                f"of camera names to (camera, targets), got {type(camera).__name__}")
-        return views.fit_views(skeleton, camera, init=init, weights=weights, limits=limits, prior=prior,
+        return views.fit_views(skeleton, camera, targets, init=init, weights=weights, limits=limits, prior=prior,
                                loss=loss, loss_scale_px=loss_scale_px, flips=flips, pinned=pinned,
                                neighbours=neighbours, neighbour_times=neighbour_times,
                                alternatives=alternatives, max_iter=max_iter, tol=tol)

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _quat
 from ..camera import Camera
 from ..errors import HumocapError
 from ..motion import Pose
@@ -58,8 +59,22 @@ SWAP_GROUPS = {
     "arms": ("shoulder", "elbow", "wrist", "dactylion", "metacarpal"),
 }
 
-#: Solver iterations of the refits that try exchanged labels.
-SWAP_ITER = 40
+#: Labellings whose views disagree (:func:`_disagreement`) within this fraction of the
+#: best one's are all fitted, and the fit decides (two views that disagree tie: exchanging
+#: either one's labels makes them agree, one with the person, one with its mirror image).
+SWAP_TIE = 0.25
+
+#: A wrong label costs at most this many pixels (squared) in the views' disagreement.
+CONSISTENCY_CAP_PX = 40.0
+
+#: A view whose RMS is above this (px) may have a camera that moved since its calibration:
+#: its pose is re-estimated from the fitted body, and kept when that view's RMS falls to
+#: :data:`OFF_GAIN` of what it was (noise alone gives about 0.95) and the RMS over every
+#: view falls too (:attr:`MultiViewFit.adjusted`).
+OFF_VIEW_PX = 3.0
+OFF_GAIN = 0.75
+#: Most rounds of re-posing that camera and refitting the body.
+OFF_ROUNDS = 6
 
 
 @dataclass(frozen=True)
@@ -117,12 +132,17 @@ class MultiViewFit(PoseFit):
         view name → ``"all"``, ``"legs"`` or ``"arms"``: the views whose left/right labels
         the fit exchanged (``flips="auto"``); their residuals are against the exchanged
         labels.
+    adjusted : dict
+        view name → :class:`~humocap.camera.Camera`: a view whose camera seemed to have moved
+        since its calibration, re-posed on the fitted body (``flips="auto"``); its residuals
+        are in that camera.
     """
 
     view_names: tuple = ()
     residuals_by_view: dict = field(default_factory=dict)
     rms_by_view: dict = field(default_factory=dict)
     swapped: dict = field(default_factory=dict)
+    adjusted: dict = field(default_factory=dict)
 
     def residual_in(self, view, point: str) -> float:
         """The residual (px) of ``point`` in ``view`` (NaN without a target there)."""
@@ -143,6 +163,10 @@ class _Checked:
 
     def label(self) -> str:
         return f"views[{self.name!r}]"
+
+    def moved(self, camera: Camera) -> _Checked:
+        """The same view seen by ``camera`` (the same lens, another pose)."""
+        return _Checked(self.name, camera, self.tg, self.ideal, self.w)
 
 
 def is_views(camera) -> bool:
@@ -330,45 +354,110 @@ def _relabelled(v: _Checked, perm: np.ndarray) -> _Checked:
     return _Checked(v.name, v.camera, _setup.Targets(v.tg.idx, v.tg.uv[perm], v.tg.names), v.ideal[perm], v.w[perm])
 
 
-def _stack(states: list[State]) -> State:
-    return State(np.concatenate([s.t for s in states]), np.concatenate([s.q for s in states]),
-                 np.concatenate([s.e for s in states]))
-
-
 def _one(st: State, b: int) -> State:
     return State(st.t[b:b + 1], st.q[b:b + 1], st.e[b:b + 1])
 
 
-def _choose_labels(model, checked, lim, ref, st, cost, opts, max_iter, tol):
-    """Try every view's exchanged left/right labels (all, legs, arms) from the fit ``st``
-    in one batch; keep the best labelling when its cost is lower by :data:`SWAP_GAIN`.
-    Returns (checked with the kept labels, state, cost, iterations, swapped)."""
-    cands = []
+def _disagreement(checked: list[_Checked]) -> float:
+    """How badly the views' targets agree: every point targeted in two views or more is
+    triangulated (:func:`_triangulated`) and projected back into each view; the sum of the
+    squared pixel errors, each capped at :data:`CONSISTENCY_CAP_PX` (a wrong label costs the
+    cap, noise its square)."""
+    pts = _triangulated(checked)
+    total = 0.0
+    for v in checked:
+        sel = [i for i, p in enumerate(v.tg.idx.tolist()) if p in pts]
+        if not sel:
+            continue
+        X = np.array([pts[v.tg.idx[i]] for i in sel])
+        e = np.sum((v.camera.project(X) - v.tg.uv[sel]) ** 2, axis=-1)
+        total += float(np.sum(np.minimum(np.nan_to_num(e, nan=np.inf), CONSISTENCY_CAP_PX ** 2)))
+    return total
+
+
+def _labellings(checked: list[_Checked]) -> list[tuple[dict, list[_Checked]]]:
+    """The labellings worth fitting: as given, and each view's left/right labels exchanged
+    (all, legs, arms), kept when their views agree (:func:`_disagreement`) within
+    :data:`SWAP_TIE` of the best; (swapped, views) each, as given first when kept."""
+    cands = [({}, checked)]
     for k in range(len(checked)):
+        seen: list[np.ndarray] = []
         for group in (None, "legs", "arms"):
             perm = _mirror(checked, k, group)
-            if perm is not None and not any(k == c[0] and np.array_equal(perm, c[2]) for c in cands):
-                cands.append((k, group or "all", perm))
-    if not cands:
-        return checked, st, cost, 0, {}
-    rows, uv, w = _rows(checked)
-    starts = _stack([st] * len(cands))
-    pb = _problem(model, rows, uv, w, lim, ref, starts, **opts)
-    labelled = [_rows([_relabelled(v, perm) if i == k else v for i, v in enumerate(checked)])
-                for k, _, perm in cands]
-    pb.targets = np.stack([r[1] for r in labelled])           # (B, n, 2): one labelling each
-    pb.weights = np.stack([r[2] for r in labelled])
-    fit, c_fit, it, _ = solve(pb, starts, max_iter=SWAP_ITER, tol=1e-6)
-    n = int(it.max())
-    b = int(np.argmin(c_fit))
-    if not c_fit[b] < (1.0 - SWAP_GAIN) * cost:
-        return checked, st, cost, n, {}
-    k, group, perm = cands[b]
-    new = [_relabelled(v, perm) if i == k else v for i, v in enumerate(checked)]
-    rows, uv, w = _rows(new)
-    one = _one(fit, b)
-    one, c1, it1, _ = solve(_problem(model, rows, uv, w, lim, ref, one, **opts), one, max_iter=max_iter, tol=tol)
-    return new, one, float(c1[0]), n + int(it1.sum()), {checked[k].name: group}
+            if perm is None or any(np.array_equal(perm, q) for q in seen):
+                continue
+            seen.append(perm)
+            cands.append(({checked[k].name: group or "all"},
+                          [_relabelled(v, perm) if i == k else v for i, v in enumerate(checked)]))
+    score = np.array([_disagreement(c) for _, c in cands])
+    keep = score <= score.min() * (1 + SWAP_TIE) + 1e-9
+    return [c for c, ok in zip(cands, keep) if ok]
+
+
+def _rms_by_view(model: Model, checked: list[_Checked], st: State) -> np.ndarray:
+    P, W, _ = model.fk(st.t, st.q, st.e)
+    X = model.points(P, W)[0]
+    return np.array([np.sqrt(np.mean(np.sum((v.camera.project(X[v.tg.idx]) - v.tg.uv) ** 2, -1)))
+                     for v in checked])
+
+
+def _camera_pose(v: _Checked, X: np.ndarray, rounds: int = 15) -> Camera:
+    """View ``v``'s camera re-posed (rotation and translation; Gauss–Newton, numeric
+    derivatives) so that the points ``X`` (n, 3) of its targets project onto them in its
+    ideal pinhole (the lens undone on the targets)."""
+    cam = v.pinhole
+    R, t = np.array(cam.rotation), np.array(cam.translation)
+    f = np.array([cam.focal, cam.focal_y])
+    c = np.array([cam.cx, cam.cy])
+
+    def res(x):
+        Rx = _quat.matrix(_quat.from_rotvec(x[:3])) @ R
+        Xc = X @ Rx.T + (t + x[3:])
+        return (f * Xc[:, :2] / Xc[:, 2:3] + c - v.ideal).ravel()
+
+    x = np.zeros(6)
+    for _ in range(rounds):
+        r0 = res(x)
+        Jn = np.stack([(res(x + h) - r0) / 1e-6 for h in np.eye(6) * 1e-6], axis=1)
+        step = np.linalg.lstsq(Jn, -r0, rcond=None)[0]
+        x = x + step
+        if np.abs(step).max() < 1e-10:
+            break
+    Rx = _quat.matrix(_quat.from_rotvec(x[:3])) @ R
+    return v.camera.with_pose(Rx, t + x[3:])
+
+
+def _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts, max_iter, tol):
+    """Each of the (up to two) worst views above :data:`OFF_VIEW_PX` in turn: its camera
+    re-posed on the fitted body and the body refitted, up to :data:`OFF_ROUNDS` times
+    (while that view's RMS falls); the best kept when that view's
+    RMS falls to :data:`OFF_GAIN` of what it was and the RMS over every view falls too.  Returns (checked, state,
+    cost, converged, iterations, adjusted)."""
+    rms = _rms_by_view(model, checked, st)
+    before = float(np.sqrt(np.mean(rms ** 2)))
+    best, n = None, 0
+    for k in np.argsort(-rms)[:2]:
+        if len(checked) < 2 or not rms[k] > OFF_VIEW_PX:
+            break
+        new, one, last = list(checked), st, rms[k]
+        for _ in range(OFF_ROUNDS):
+            P, W, _ = model.fk(one.t, one.q, one.e)
+            X = model.points(P, W)[0]
+            new[k] = checked[k].moved(_camera_pose(new[k], X[new[k].tg.idx]))
+            rows, uv, w = _rows(new)
+            one, c1, it, cv = solve(_problem(model, rows, uv, w, lim, ref, one, **opts), one, max_iter=max_iter,
+                                    tol=tol)
+            n += int(it.sum())
+            rms_new = _rms_by_view(model, new, one)
+            if rms_new[k] > 0.95 * last:            # no longer falling
+                break
+            last = rms_new[k]
+        after = float(np.sqrt(np.mean(rms_new ** 2)))
+        if rms_new[k] < OFF_GAIN * rms[k] and after < before and (best is None or after < best[0]):
+            best = (after, new, one, float(c1[0]), bool(cv[0]), {checked[k].name: new[k].camera})
+    if best is None:
+        return checked, st, cost, conv, n, {}
+    return best[1], best[2], best[3], best[4], n, best[5]
 
 
 def fit_views(skeleton: Skeleton, views, targets=None, *, init: Pose | None = None, weights=None,
@@ -414,46 +503,63 @@ def fit_views(skeleton: Skeleton, views, targets=None, *, init: Pose | None = No
     if not np.isfinite(loss_scale_px) or loss_scale_px <= 0:
         raise HumocapError(f"loss_scale_px: expected a scale > 0 pixels, got {loss_scale_px!r}")
     opts = dict(prior=prior, loss=loss, scale=loss_scale_px)
-    rows, uv, w = _rows(checked)
-    iterations = 0
     if init is None:
         _check_enough(model, checked)
+        ref0 = None
+    else:
+        ref0 = _setup.state_from_pose(model, _setup.check_pose(model, init), lim)
+        _check_in_front(model, checked, ref0, "init")
+    options = _labellings(checked) if flips == "auto" else [({}, checked)]
+    iterations = 0
+    fits = []
+    for swapped, labelled in options:
+        st, ref, cost, conv, n = _fit_once(model, labelled, lim, ref0, opts, max_iter, tol)
+        iterations += n
+        fits.append((swapped, labelled, st, cost, conv, ref))
+    best = min(fits, key=lambda f: f[3])
+    if best[0] and not fits[0][0] and not best[3] < (1.0 - SWAP_GAIN) * fits[0][3]:
+        best = fits[0]                   # the labels as given, unless another labelling is clearly better
+    swapped, checked, st, cost, conv, ref = best
+    adjusted: dict = {}
+    if flips == "auto":
+        checked, st, cost, conv, n, adjusted = _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts,
+                                                               max_iter, tol)
+        iterations += n
+    rows, uv, w = _rows(checked)
+    pb = _problem(model, rows, uv, w, lim, ref, st, **opts)
+    return _result(model, checked, pb, st, conv, iterations, None if ref0 is None else ref0.e[0, 0], swapped,
+                   adjusted)
+
+
+def _fit_once(model: Model, checked: list[_Checked], lim, ref0: State | None, opts: dict, max_iter: int,
+              tol: float):
+    """One labelling's fit: from ``ref0`` or from the rest-pose starts (rigidly first, the
+    best start kept).  Returns (state, prior's reference, cost, converged, iterations)."""
+    rows, uv, w = _rows(checked)
+    n = 0
+    if ref0 is None:
         starts = _rest_starts(model, checked)
         pb = _problem(model, rows, uv, w, lim, starts, starts, **opts)
         pb.free = np.zeros(model.n_params, bool)
         pb.free[:N_ROOT] = True
         st, _, it, _ = solve(pb, starts, max_iter=30, tol=1e-6)
-        iterations += int(it.sum())
+        n += int(it.sum())
         pb.free = None
         st, cost, it, _ = solve(pb, st, max_iter=min(max_iter, 40), tol=max(tol, 1e-6))
-        iterations += int(it.sum())
+        n += int(it.sum())
         b = int(np.argmin(cost))
         if not np.isfinite(cost[b]):
             _check_in_front(model, checked, _one(starts, b), "the rest-pose start")
-        ref = _one(starts, b)
-        st = _one(st, b)
-        root_near = None
+        ref, st = _one(starts, b), _one(st, b)
     else:
-        ref = _setup.state_from_pose(model, _setup.check_pose(model, init), lim)
-        _check_in_front(model, checked, ref, "init")
-        st = ref
-        root_near = ref.e[0, 0]
+        ref = st = ref0
     pb = _problem(model, rows, uv, w, lim, ref, st, **opts)
     st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol, mu0=1e-3 if tol > 1e-6 else 1.0)
-    iterations += int(it.sum())
-    cost_b = float(cost[0])
-    swapped: dict = {}
-    if flips == "auto":
-        checked, st, cost_b, n, swapped = _choose_labels(model, checked, lim, ref, st, cost_b, opts,
-                                                         max_iter, tol)
-        iterations += n
-    rows, uv, w = _rows(checked)
-    pb = _problem(model, rows, uv, w, lim, ref, st, **opts)
-    return _result(model, checked, pb, st, bool(conv[0]), iterations, root_near, swapped)
+    return st, ref, float(cost[0]), bool(conv[0]), n + int(it.sum())
 
 
 def _result(model: Model, checked: list[_Checked], pb, st: State, converged: bool, iterations: int,
-            root_near, swapped: dict) -> MultiViewFit:
+            root_near, swapped: dict, adjusted: dict | None = None) -> MultiViewFit:
     """The :class:`MultiViewFit` of state ``st``: residuals in every camera's own pixels."""
     pose = _setup.pose_from_state(model, st, root_euler_near=root_near)
     cost = evaluate(pb, st, jacobian=False)[0]
@@ -473,7 +579,7 @@ def _result(model: Model, checked: list[_Checked], pb, st: State, converged: boo
     first = checked[0].name
     return MultiViewFit(pose, by_view[first], float(np.sqrt(np.mean(np.concatenate(sq)))), converged, iterations,
                         NoDepthChoice(len(checked)), br, model.point_names, float(cost[0]),
-                        tuple(v.name for v in checked), by_view, rms_view, swapped)
+                        tuple(v.name for v in checked), by_view, rms_view, swapped, adjusted or {})
 
 
 def _single(skeleton: Skeleton, v: _Checked, **options) -> MultiViewFit:
