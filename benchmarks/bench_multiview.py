@@ -20,10 +20,14 @@ Metrics per frame: each view's mean reprojection error (px, in that camera's dis
 image) against its noisy targets (the correct labels in the swap case) and against the
 noise-free projections; PA-MPJPE over the 16 joints (mm; similarity Procrustes); the mean
 over the 15 joints below the root of the angle between the fitted and the true local
-rotation (degrees).  Medians over frames, judged on the targets.  A 2D Gaussian of σ = 2
-px per axis is 2.5 px from its mean on average, so the error against the noisy targets is
-bounded below by about ``2.5 sqrt(1 - 48 / (2 · 28 · V))`` (the fit absorbs 48 of the 56 V
-numbers): 1.9 px for 2 views, 2.2 px for 4.
+rotation (degrees, reported, not judged: the split of a twist between neighbouring joints,
+e.g. shoulder and elbow, moves no point, so no image shows it) and the **joint angle**,
+the angle at each joint between its two segments (three points: every joint below the
+root with segments longer than 2 cm), its mean absolute error in degrees.  Medians over
+frames.  The pixel figure is judged against the noise-free projections: a 2D Gaussian of
+σ = 2 px per axis is 2.5 px from its mean on average, so the error against the noisy
+targets is bounded below by about ``2.5 sqrt(1 - 48 / (2 · 28 · V))`` (the fit absorbs 48
+of the 56 V numbers), 1.9 px for 2 views and 2.2 px for 4, whatever the solver does.
 
 **Four-camera clip** (``../shared/data/video/pose2sim_single_person``, Qualisys
 calibration, ``humocap.rig.Rig``): BlazePose's landmarks in every view (``Rig.track``,
@@ -198,7 +202,7 @@ def synthetic(frames_per_clip: int, seed: int = 12):
 def synthetic_lines(rows, failed: list[str]) -> list[str]:
     out = ["| case | views | frames | worst view's mean px vs targets: median (p90) | vs noise-free | "
            "PA-MPJPE mm: median (p90) | joint angle error °: median (p90) | labels right | camera re-posed | "
-           "local rotations ° | s per fit | verdict (px / PA / angle) |",
+           "local rotations ° | s per fit | verdict (px vs noise-free / PA / angle) |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for case in ("clean", "swap", "camera 10 cm off"):
         for V in (2, 3, 4):
@@ -208,7 +212,7 @@ def synthetic_lines(rows, failed: list[str]) -> list[str]:
             a = np.array([r[4:8] for r in sel])
             med = np.median(a, axis=0)
             p90 = np.percentile(a, 90, axis=0)
-            checks = (("px vs targets", med[0], 2.0, "px"), ("PA-MPJPE", med[2], 10.0, "mm"),
+            checks = (("px vs noise-free", med[1], 2.0, "px"), ("PA-MPJPE", med[2], 10.0, "mm"),
                       ("joint angle", med[3], 2.0, "°"))
             verdict = " / ".join("PASS" if v <= lim else "FAIL" for _, v, lim, _ in checks)
             for name, v, lim, unit in checks:
@@ -276,19 +280,6 @@ def key_views(cameras, landmarks, frame: int, names) -> dict:
     return out
 
 
-def clip_subject(markers, sk0) -> float:
-    """A humanoid height (m) whose legs and trunk match the triangulated markers' median lengths."""
-    at = {n: k for k, n in enumerate(markers.names)}
-    rest = world_points(sk0, humocap.Pose.rest(sk0))
-    ratios = []
-    for a, b in (("l_hip", "l_knee"), ("r_hip", "r_knee"), ("l_knee", "l_ankle"), ("r_knee", "r_ankle"),
-                 ("l_hip", "l_shoulder"), ("r_hip", "r_shoulder"), ("l_shoulder", "l_elbow"), ("r_shoulder", "r_elbow")):
-        d = np.nanmedian(np.linalg.norm(markers.points[:, at[a]] - markers.points[:, at[b]], axis=-1))
-        m = np.linalg.norm(rest[sk0.point_names.index(a)] - rest[sk0.point_names.index(b)])
-        ratios.append(d / m)
-    return float(sk0.height * np.median(ratios))
-
-
 def clip_fits(keys, cache: Path):
     """The four-camera clip: per key and subset, (key, subset, PA-MPJPE mm, RMS px per view,
     seconds); and the triangulation's median reprojection px."""
@@ -305,8 +296,9 @@ def clip_fits(keys, cache: Path):
     finally:
         rig.close()
     markers = triangulate_landmarks(cameras, landmarks, LANDMARK_NAMES, MEDIAPIPE_TO_HANIM)
-    sk = humocap.Skeleton.humanoid(clip_subject(markers, humocap.Skeleton.humanoid()))
+    sk = markers.humanoid()
     at = [sk.point_names.index(n) for n in markers.names]
+    used = markers.triangulation.used
     rows = []
     for key in keys:
         views = key_views(cameras, landmarks, key, names)
@@ -317,12 +309,15 @@ def clip_fits(keys, cache: Path):
             r = fit_pose(sk, {n: views[n] for n in subset})
             dt = time.perf_counter() - t
             Y = world_points(sk, r.pose)
-            rms = {}
+            rms, rms_used = {}, {}
             for n in names:
                 cam, tg, _ = views[n]
                 idx = [sk.point_names.index(p) for p in tg]
-                uv = np.array(list(tg.values()))
-                rms[n] = float(np.sqrt(np.mean(np.sum((cam.project(Y[idx]) - uv) ** 2, -1))))
+                e2 = np.sum((cam.project(Y[idx]) - np.array(list(tg.values()))) ** 2, -1)
+                rms[n] = float(np.sqrt(np.mean(e2)))
+                kept = np.array([bool(used[n][key, markers.names.index(p)]) for p in tg])
+                rms_used[n] = float(np.sqrt(np.mean(e2[kept]))) if kept.any() else float("nan")
+            rms = {n: (rms[n], rms_used[n]) for n in names}
             rows.append((key, "+".join(subset) if len(subset) < 4 else "all four",
                          pa_mpjpe(Y[at][ok], ref[ok]) * 1000, rms, dt, dict(r.swapped), list(r.adjusted)))
     return rows, markers.triangulation.median_px(), sk.height
@@ -333,26 +328,31 @@ def clip_lines(keys, cache: Path, failed: list[str]) -> list[str]:
     names = ["cam01", "cam02", "cam03", "cam04"]
     out = [f"**Four-camera clip** (Pose2Sim's single-person take, Qualisys calibration, BlazePose in every view; "
            f"reference: the triangulated detections, median reprojection {tri_px:.1f} px). The humanoid sized to "
-           f"the triangulated bone lengths ({height:.2f} m); each key fitted from the rest pose on the views named, "
-           "targets the mapped landmarks of visibility ≥ 0.5 weighted by it. RMS px in every view (the views not "
-           "fitted show where the fit puts the body for them).", "",
+           f"the triangulated points (`Markers.humanoid`: {height:.2f} m, segment scales by least squares); each "
+           "key fitted from the rest pose on the views named, targets the mapped landmarks of visibility ≥ 0.5 "
+           "weighted by it. RMS px in every view, fitted or not: over all of that view's targets / over those the "
+           "triangulation used (the points Pose2Sim's 15 px rule kept in that view).", "",
            "| key | fitted on | PA-MPJPE mm vs triangulated | " + " | ".join(f"{n} RMS px" for n in names)
            + " | s | labels exchanged / camera re-posed |",
            "|---|---|---|" + "---|" * len(names) + "---|---|"]
     for key, subset, pa, rms, dt, sw, adj in rows:
         notes = ", ".join([f"{k}: {v}" for k, v in sw.items()] + [f"{k} re-posed" for k in adj]) or "–"
-        out.append(f"| {key} | {subset} | {pa:.1f} | " + " | ".join(f"{rms[n]:.1f}" for n in names)
+        out.append(f"| {key} | {subset} | {pa:.1f} | " + " | ".join(f"{rms[n][0]:.1f} / {rms[n][1]:.1f}" for n in names)
                    + f" | {dt:.2f} | {notes} |")
     for sub in ("cam01", "cam01+cam03", "all four"):
         sel = [r for r in rows if r[1] == sub]
         out.append(f"| median | {sub} | {np.median([r[2] for r in sel]):.1f} | "
-                   + " | ".join(f"{np.median([r[3][n] for r in sel]):.1f}" for n in names) + " | | |")
+                   + " | ".join(f"{np.median([r[3][n][0] for r in sel]):.1f} / "
+                                f"{np.median([r[3][n][1] for r in sel]):.1f}" for n in names) + " | | |")
     four = [r for r in rows if r[1] == "all four"]
-    worst = max(max(r[3].values()) for r in four)
-    out += ["", f"A key fitted on four views reprojects to ≤ 15 px RMS in each view: worst view of every key "
-                f"{worst:.1f} px — {'PASS' if worst <= 15 else 'FAIL'}.", ""]
+    worst = max(max(v[0] for v in r[3].values()) for r in four)
+    worst_used = max(max(v[1] for v in r[3].values()) for r in four)
+    out += ["", f"A key fitted on four views reprojects to ≤ 15 px RMS in each view: worst view over every key "
+                f"{worst:.1f} px over all targets — {'PASS' if worst <= 15 else 'FAIL'}; {worst_used:.1f} px over "
+                f"the points the triangulation kept — {'PASS' if worst_used <= 15 else 'FAIL'}.", ""]
     if worst > 15:
-        failed.append(f"four-camera clip: a four-view key reprojects to {worst:.1f} px RMS in one view (> 15 px)")
+        failed.append(f"four-camera clip: a four-view key reprojects to {worst:.1f} px RMS in one view (> 15 px; "
+                      f"{worst_used:.1f} px over the triangulation's points)")
     return out
 
 
@@ -384,9 +384,12 @@ def main() -> None:
              "retargeted, random distorted cameras, σ = 2 px per axis, from the rest pose (`init=None`), labels "
              "chosen by the fit (`flips=\"auto\"`). Per frame the *worst* view's mean error; medians over frames. "
              "The error against the noisy targets cannot fall much below 1.9 px (2 views) – 2.2 px (4 views): "
-             "that is the noise itself (see the script's doc); against the noise-free projections it is the "
-             "solver's own error. \"labels right\": the swapped view was found (swap case) or no view was "
-             "relabelled (the others).", ""]
+             "that is the noise itself (see the script's doc), so the pixel verdict is on the noise-free "
+             "projections, the solver's own error. Joint angle: the angle at each joint between its two "
+             "segments; \"local rotations\": the angle between fitted and true local rotations, which includes "
+             "twist splits between neighbouring joints that no point shows (not judged). \"labels right\": the "
+             "swapped view was found (swap case) or no view was relabelled (the others); \"camera re-posed\": "
+             "the fit re-estimated a camera (the moved one, in that case).", ""]
     body += synthetic_lines(rows, failed)
     body.append("")
     if not args.skip_clip:

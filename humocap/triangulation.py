@@ -29,6 +29,7 @@ import numpy.typing as npt
 
 from .camera import Camera
 from .errors import HumocapError
+from .skeleton import Skeleton, forward_kinematics
 
 __all__ = ["THRESHOLD_PX", "Markers", "Triangulation", "check_cameras", "fix_swaps", "lr_pairs", "triangulate",
            "triangulate_landmarks"]
@@ -344,6 +345,60 @@ class Markers:
             sel = sel[np.isfinite(sel)]
             out[n] = float(np.median(sel)) if sel.size else math.nan
         return out
+
+
+    def humanoid(self, rounds: int = 8) -> Skeleton:
+        """The built-in humanoid sized to these markers: its height and segment scales
+        (:mod:`humocap.sizing`, left and right alike) chosen so that the distances of its
+        rest pose between the points of :data:`SIZE_PAIRS` match the markers' median
+        distances through the take (least squares on the logarithms, Gauss–Newton).  A
+        detector's landmarks are not joint centres (its hips sit wider than the hip joints),
+        so this is the humanoid whose points best match *those* points."""
+        from .sizing import SIZE_JOINTS, with_segment_scales
+
+        at = {n: k for k, n in enumerate(self.names)}
+        pairs = [(a, b) for a, b in SIZE_PAIRS if a in at and b in at]
+        want = []
+        for a, b in pairs:
+            with np.errstate(invalid="ignore"):
+                d = np.linalg.norm(self.points[:, at[a]] - self.points[:, at[b]], axis=-1)
+            want.append(np.nanmedian(d) if np.any(np.isfinite(d)) else np.nan)
+        want = np.log(np.array(want))
+        ok = np.isfinite(want)
+        if ok.sum() < 3:
+            raise HumocapError("markers: fewer than 3 point distances are known; cannot size a humanoid")
+        joints = [j for j in SIZE_JOINTS if not j.startswith("r_")]
+
+        def skeleton(x: np.ndarray) -> Skeleton:
+            sk = Skeleton.humanoid(1.75 * float(np.exp(x[0])))
+            return with_segment_scales(sk, {j: float(np.exp(v)) for j, v in zip(joints, x[1:])}, symmetric=True)
+
+        def logs(x: np.ndarray) -> np.ndarray:
+            sk = skeleton(x)
+            pts = sk.point_positions(forward_kinematics(sk, np.zeros(3), np.tile([1.0, 0, 0, 0], (len(sk), 1)))[1])
+            names = sk.point_names
+            return np.log([np.linalg.norm(pts[names.index(a)] - pts[names.index(b)]) for a, b in pairs])
+
+        x = np.zeros(1 + len(joints))
+        for _ in range(rounds):
+            r = (logs(x) - want)[ok]
+            J = np.stack([((logs(x + h) - want)[ok] - r) / 1e-6 for h in np.eye(len(x)) * 1e-6], axis=1)
+            lam = 1e-2                                   # a little ridge: unseen segments stay at 1
+            step = np.linalg.solve(J.T @ J + lam * np.eye(len(x)), -(J.T @ r) - lam * x)
+            x = x + np.clip(step, -0.3, 0.3)
+            if np.abs(step).max() < 1e-6:
+                break
+        return skeleton(x)
+
+
+#: Point pairs whose distances :meth:`Markers.humanoid` matches (widths, bones, feet, hands, head).
+SIZE_PAIRS = (("l_hip", "r_hip"), ("l_shoulder", "r_shoulder"), ("l_hip", "l_shoulder"), ("r_hip", "r_shoulder"),
+              ("l_hip", "l_knee"), ("r_hip", "r_knee"), ("l_knee", "l_ankle"), ("r_knee", "r_ankle"),
+              ("l_shoulder", "l_elbow"), ("r_shoulder", "r_elbow"), ("l_elbow", "l_wrist"), ("r_elbow", "r_wrist"),
+              ("l_ankle", "l_digit2_pt"), ("r_ankle", "r_digit2_pt"), ("l_ankle", "l_calcaneus_posterior_pt"),
+              ("r_ankle", "r_calcaneus_posterior_pt"), ("l_wrist", "l_metacarpal_phalanx_2_pt"),
+              ("r_wrist", "r_metacarpal_phalanx_2_pt"), ("l_tragion_pt", "r_tragion_pt"),
+              ("l_shoulder", "l_tragion_pt"), ("r_shoulder", "r_tragion_pt"))
 
 
 def lr_pairs(names: Iterable[str]) -> list[tuple[int, int]]:

@@ -26,7 +26,10 @@ are accepted and not needed.  ``flips="auto"`` (default) instead chooses every v
 *labelling*: a detector may swap a person's left and right in one view; each view's
 left/right labels (all, legs only, arms only) are exchanged in turn, refitted, and a
 labelling whose cost falls by :data:`SWAP_GAIN` is kept (:attr:`MultiViewFit.swapped`);
-``flips="keep"`` (the drag) trusts the labels.
+``flips="keep"`` (the drag) trusts the labels.  ``"auto"`` also leaves out targets far
+from the fitted body (:data:`OUTLIER_PX`: a detector's wrong point or view,
+:attr:`MultiViewFit.excluded`) and, with three views or more, re-poses a camera whose view
+stands out in a way a moved camera explains (:data:`OFF_VIEW_PX`, :attr:`MultiViewFit.adjusted`).
 """
 
 from __future__ import annotations
@@ -75,6 +78,16 @@ OFF_VIEW_PX = 3.0
 OFF_GAIN = 0.75
 #: Most rounds of re-posing that camera and refitting the body.
 OFF_ROUNDS = 6
+#: Farthest (m) a re-posed camera may move: beyond, the view is more likely wrong than moved.
+OFF_MAX_M = 0.25
+
+#: A target farther than this (px), and :data:`OUTLIER_FACTOR` times the median residual,
+#: from the fitted point is left out and the pose refitted (``flips="auto"``; up to
+#: :data:`OUTLIER_ROUNDS` times): a detector's wrong point, or a whole wrong view, no longer
+#: pulls the others (:attr:`MultiViewFit.excluded`).
+OUTLIER_PX = 40.0
+OUTLIER_FACTOR = 4.0
+OUTLIER_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -135,7 +148,11 @@ class MultiViewFit(PoseFit):
     adjusted : dict
         view name → :class:`~humocap.camera.Camera`: a view whose camera seemed to have moved
         since its calibration, re-posed on the fitted body (``flips="auto"``); its residuals
-        are in that camera.
+        are in that camera (three views or more: with two, either camera could have moved).
+    excluded : dict
+        view name → the points whose targets the fit left out as outliers
+        (:data:`OUTLIER_PX`; ``flips="auto"``); their residuals are still reported, and
+        ``rms_by_view`` is over every target of the view, these included.
     """
 
     view_names: tuple = ()
@@ -143,6 +160,7 @@ class MultiViewFit(PoseFit):
     rms_by_view: dict = field(default_factory=dict)
     swapped: dict = field(default_factory=dict)
     adjusted: dict = field(default_factory=dict)
+    excluded: dict = field(default_factory=dict)
 
     def residual_in(self, view, point: str) -> float:
         """The residual (px) of ``point`` in ``view`` (NaN without a target there)."""
@@ -167,6 +185,10 @@ class _Checked:
     def moved(self, camera: Camera) -> _Checked:
         """The same view seen by ``camera`` (the same lens, another pose)."""
         return _Checked(self.name, camera, self.tg, self.ideal, self.w)
+
+    def without(self, drop: np.ndarray) -> _Checked:
+        """The same view with the targets ``drop`` (bool, n) weighted 0."""
+        return _Checked(self.name, self.camera, self.tg, self.ideal, np.where(drop, 0.0, self.w))
 
 
 def is_views(camera) -> bool:
@@ -427,11 +449,45 @@ def _camera_pose(v: _Checked, X: np.ndarray, rounds: int = 15) -> Camera:
     return v.camera.with_pose(Rx, t + x[3:])
 
 
+def _residuals(model: Model, checked: list[_Checked], st: State) -> list[np.ndarray]:
+    """Each view's target distances (n_v,) in its own (distorted) pixels."""
+    P, W, _ = model.fk(st.t, st.q, st.e)
+    X = model.points(P, W)[0]
+    return [np.linalg.norm(v.camera.project(X[v.tg.idx]) - v.tg.uv, axis=-1) for v in checked]
+
+
+def _drop_outliers(model, checked, lim, ref, st, cost, conv, opts, max_iter, tol):
+    """Leave out the targets beyond :data:`OUTLIER_PX` and :data:`OUTLIER_FACTOR` times the
+    median residual, refit, up to :data:`OUTLIER_ROUNDS` times.  Returns (checked, state,
+    cost, converged, iterations, excluded)."""
+    n = 0
+    for _ in range(OUTLIER_ROUNDS):
+        res = _residuals(model, checked, st)
+        used = np.concatenate([r[v.w > 0] for r, v in zip(res, checked)])
+        if not used.size:
+            break
+        limit = max(OUTLIER_PX, OUTLIER_FACTOR * float(np.median(used)))
+        drops = [(r > limit) & (v.w > 0) for r, v in zip(res, checked)]
+        if not any(d.any() for d in drops):
+            break
+        checked = [v.without(d) for v, d in zip(checked, drops)]
+        rows, uv, w = _rows(checked)
+        st, c, it, cv = solve(_problem(model, rows, uv, w, lim, ref, st, **opts), st, max_iter=max_iter, tol=tol)
+        cost, conv, n = float(c[0]), bool(cv[0]), n + int(it.sum())
+    excluded = {}
+    for v, w0 in zip(checked, (v.w for v in checked)):
+        names = tuple(nm for nm, wt in zip(v.tg.names, w0) if wt == 0)
+        if names:
+            excluded[v.name] = names
+    return checked, st, cost, conv, n, excluded
+
+
 def _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts, max_iter, tol):
     """Each of the (up to two) worst views above :data:`OFF_VIEW_PX` in turn: its camera
     re-posed on the fitted body and the body refitted, up to :data:`OFF_ROUNDS` times
     (while that view's RMS falls); the best kept when that view's
-    RMS falls to :data:`OFF_GAIN` of what it was and the RMS over every view falls too.  Returns (checked, state,
+    RMS falls to :data:`OFF_GAIN` of what it was, the RMS over every view falls too and the
+    camera moved at most :data:`OFF_MAX_M`.  Returns (checked, state,
     cost, converged, iterations, adjusted)."""
     rms = _rms_by_view(model, checked, st)
     before = float(np.sqrt(np.mean(rms ** 2)))
@@ -453,7 +509,9 @@ def _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts, max_iter, to
                 break
             last = rms_new[k]
         after = float(np.sqrt(np.mean(rms_new ** 2)))
-        if rms_new[k] < OFF_GAIN * rms[k] and after < before and (best is None or after < best[0]):
+        shift = float(np.linalg.norm(new[k].camera.position - checked[k].camera.position))
+        if (rms_new[k] < OFF_GAIN * rms[k] and after < before and shift <= OFF_MAX_M
+                and (best is None or after < best[0])):
             best = (after, new, one, float(c1[0]), bool(cv[0]), {checked[k].name: new[k].camera})
     if best is None:
         return checked, st, cost, conv, n, {}
@@ -521,14 +579,22 @@ def fit_views(skeleton: Skeleton, views, targets=None, *, init: Pose | None = No
         best = fits[0]                   # the labels as given, unless another labelling is clearly better
     swapped, checked, st, cost, conv, ref = best
     adjusted: dict = {}
+    excluded: dict = {}
     if flips == "auto":
-        checked, st, cost, conv, n, adjusted = _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts,
-                                                               max_iter, tol)
+        given_zero = {v.name: set(nm for nm, wt in zip(v.tg.names, v.w) if wt == 0) for v in checked}
+        checked, st, cost, conv, n, excluded = _drop_outliers(model, checked, lim, ref, st, cost, conv, opts,
+                                                              max_iter, tol)
+        excluded = {k: tuple(p for p in names if p not in given_zero[k]) for k, names in excluded.items()}
+        excluded = {k: names for k, names in excluded.items() if names}
         iterations += n
+        if len(checked) >= 3:
+            checked, st, cost, conv, n, adjusted = _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts,
+                                                                   max_iter, tol)
+            iterations += n
     rows, uv, w = _rows(checked)
     pb = _problem(model, rows, uv, w, lim, ref, st, **opts)
     return _result(model, checked, pb, st, conv, iterations, None if ref0 is None else ref0.e[0, 0], swapped,
-                   adjusted)
+                   adjusted, excluded)
 
 
 def _fit_once(model: Model, checked: list[_Checked], lim, ref0: State | None, opts: dict, max_iter: int,
@@ -559,7 +625,7 @@ def _fit_once(model: Model, checked: list[_Checked], lim, ref0: State | None, op
 
 
 def _result(model: Model, checked: list[_Checked], pb, st: State, converged: bool, iterations: int,
-            root_near, swapped: dict, adjusted: dict | None = None) -> MultiViewFit:
+            root_near, swapped: dict, adjusted: dict | None = None, excluded: dict | None = None) -> MultiViewFit:
     """The :class:`MultiViewFit` of state ``st``: residuals in every camera's own pixels."""
     pose = _setup.pose_from_state(model, st, root_euler_near=root_near)
     cost = evaluate(pb, st, jacobian=False)[0]
@@ -579,7 +645,7 @@ def _result(model: Model, checked: list[_Checked], pb, st: State, converged: boo
     first = checked[0].name
     return MultiViewFit(pose, by_view[first], float(np.sqrt(np.mean(np.concatenate(sq)))), converged, iterations,
                         NoDepthChoice(len(checked)), br, model.point_names, float(cost[0]),
-                        tuple(v.name for v in checked), by_view, rms_view, swapped, adjusted or {})
+                        tuple(v.name for v in checked), by_view, rms_view, swapped, adjusted or {}, excluded or {})
 
 
 def _single(skeleton: Skeleton, v: _Checked, **options) -> MultiViewFit:
