@@ -31,7 +31,7 @@ from .camera import Camera
 from .errors import HumocapError
 from .skeleton import Skeleton, forward_kinematics
 
-__all__ = ["THRESHOLD_PX", "Markers", "Triangulation", "check_cameras", "fix_swaps", "lr_pairs", "triangulate",
+__all__ = ["THRESHOLD_PX", "SIZE_PAIRS", "Markers", "Triangulation", "check_cameras", "fix_swaps", "lr_pairs", "triangulate",
            "triangulate_landmarks"]
 
 #: Pose2Sim's reprojection threshold: a view further than this from the point is left out
@@ -383,7 +383,7 @@ class Markers:
         for _ in range(rounds):
             r = (logs(x) - want)[ok]
             J = np.stack([((logs(x + h) - want)[ok] - r) / 1e-6 for h in np.eye(len(x)) * 1e-6], axis=1)
-            lam = 1e-2                                   # a little ridge: unseen segments stay at 1
+            lam = 1e-4                                   # a little ridge: unseen segments stay at 1
             step = np.linalg.solve(J.T @ J + lam * np.eye(len(x)), -(J.T @ r) - lam * x)
             x = x + np.clip(step, -0.3, 0.3)
             if np.abs(step).max() < 1e-6:

@@ -125,3 +125,19 @@ def test_the_shared_clips_start_together(shared_data):
     # and the measure sees an offset: cam01 against itself 6 frames later
     assert best_lag(heights[1][6:], heights[1][:-6]) == 6
     assert best_lag(heights[3][:-4], heights[3][4:]) == -4
+
+
+def test_views_pair_the_rig_cameras_with_targets_for_the_fit(tmp_path):
+    a, b, c = (folder(tmp_path, n, 5) for n in "abc")
+    cams = cams_for("abc")
+    with Rig(cams, {"a": a, "b": b, "c": c}) as rig:
+        t_a, t_c, w_c = {"l_wrist": (10.0, 20.0)}, {"l_knee": (30.0, 5.0)}, {"l_knee": 0.7}
+        views = rig.views({"c": t_c, "a": t_a}, {"c": w_c})
+        assert list(views) == ["a", "c"]                          # the rig's order, b left out
+        assert views["a"] == (rig.cameras["a"], t_a) and views["c"] == (rig.cameras["c"], t_c, w_c)
+        with pytest.raises(HumocapError, match=r"targets: 'z' is not one of the rig's cameras \(a, b, c\)"):
+            rig.views({"z": t_a})
+        with pytest.raises(HumocapError, match=r"weights: 'z' is not one"):
+            rig.views({"a": t_a}, {"z": w_c})
+        with pytest.raises(HumocapError, match="targets: expected a dict"):
+            rig.views([t_a])

@@ -27,7 +27,9 @@
 #    DLT weighted by the detector's visibility, a view left out where it is more than 15 px
 #    off (Pose2Sim's rule), one view's left/right swaps undone;
 # 4. shows the **reprojection error** of each view, the check of the whole chain;
-# 5. writes the markers as an OpenSim **`.trc`** file (`humocap.io.trc`).
+# 5. fits **one key of the humanoid on one, two and four views** (`humocap.fit.fit_pose` with
+#    views) and compares each with the triangulated markers;
+# 6. writes the markers as an OpenSim **`.trc`** file (`humocap.io.trc`).
 #
 # It needs the shared data and the detector's models (`humocap models install`). The
 # detection takes about a minute and a half on a busy 2-core machine.
@@ -40,7 +42,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from humocap import calibration
+import humocap
+from humocap import calibration, forward_kinematics
 from humocap.body_terms import SIDE_COLORS, side_of
 from humocap.detect import LANDMARK_NAMES
 from humocap.fit.landmarks import MEDIAPIPE_TO_HANIM
@@ -149,6 +152,90 @@ for a, b in (("l_hip", "l_knee"), ("r_hip", "r_knee"), ("l_shoulder", "l_elbow")
     d = np.linalg.norm(markers.points[:, at[a]] - markers.points[:, at[b]], axis=-1)
     print(f"{a:>10} - {b:<8} {np.nanmedian(d) * 100:5.1f} cm  (10-90 %: {np.nanpercentile(d, 10) * 100:.1f}"
           f"-{np.nanpercentile(d, 90) * 100:.1f} cm)")
+
+# %% [markdown]
+# ## One key on one, two and four views
+#
+# `fit_pose(skeleton, views)` fits **one** humanoid to the targets of several calibrated
+# cameras at once: `views` maps a camera name to `(camera, targets[, weights])`
+# (`Rig.views` builds it from a rig's own cameras). Each view's targets are in its own pixels, lens and all; the fit
+# undoes each lens on the targets and reports every view's residuals in that camera's own
+# image. With two views or more no depth branch needs choosing (`.alternatives` says so),
+# and the fit checks each view's left/right labels, leaves out targets far from the body
+# (`.excluded`) and, with three views or more, notices a camera that seems to have moved
+# (`.adjusted`).
+#
+# The humanoid is first sized to the triangulated points (`Markers.humanoid`: its height and
+# segment scales by least squares; the detector's hips sit wider than hip joints). The key
+# (frame 50, then 20 and 80) is fitted from the rest pose on cam01 alone, on cam01 + cam03
+# and on all four views, the targets being BlazePose's landmarks of visibility ≥ 0.5,
+# weighted by it. The figure of merit is PA-MPJPE against the triangulated markers (mm,
+# after the best similarity) and the RMS in every view, fitted or not.
+
+# %%
+subject = markers.humanoid()
+print(f"humanoid sized to the markers: {subject.height:.2f} m")
+used = tri.used
+model_index = [subject.point_names.index(p) for p in markers.names]
+
+
+def key_targets(frame):
+    """Per view, the frame's mapped landmarks (visibility >= 0.5) and their visibilities."""
+    targets, weights = {}, {}
+    for name in NAMES:
+        rows = landmarks[name][frame, index]
+        keep = (rows[:, 2] >= 0.5) & np.isfinite(rows[:, 0])
+        targets[name] = {p: tuple(rows[k, :2]) for k, p in enumerate(points) if keep[k]}
+        weights[name] = {p: float(rows[k, 2]) for k, p in enumerate(points) if keep[k]}
+    return targets, weights
+
+
+def pa_mpjpe(x, y):
+    """Mean distance (mm) after the similarity that best maps x onto y."""
+    a, b = x - x.mean(0), y - y.mean(0)
+    u, s, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt))
+    s[-1] *= d
+    u[:, -1] *= d
+    return float(np.mean(np.linalg.norm(s.sum() / np.sum(a * a) * a @ (u @ vt) - b, axis=1))) * 1000
+
+
+SUBSETS = {"cam01 alone": ["cam01"], "cam01 + cam03": ["cam01", "cam03"], "all four": NAMES}
+table = []
+for frame in (FRAME, 20, 80):
+    targets, weights = key_targets(frame)
+    views = {n: (cameras[n], targets[n], weights[n]) for n in NAMES}    # the +Y-up world of the markers
+    ref = markers.points[frame]
+    seen = np.all(np.isfinite(ref), axis=1)
+    for label, subset in SUBSETS.items():
+        fit = humocap.fit.fit_pose(subject, {n: views[n] for n in subset})
+        _, tf = forward_kinematics(subject, fit.pose.root_position, fit.pose.rotations)
+        X = subject.point_positions(tf)
+        rms = {}
+        for n in NAMES:
+            pts = list(targets[n])
+            err = np.linalg.norm(cameras[n].project(X[[subject.point_names.index(p) for p in pts]])
+                                 - np.array([targets[n][p] for p in pts]), axis=1)
+            kept = np.array([used[n][frame, markers.names.index(p)] for p in pts])
+            rms[n] = (float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(err[kept] ** 2))))
+        table.append((frame, label, pa_mpjpe(X[model_index][seen], ref[seen]), rms, fit))
+
+print("RMS px per view: over all its targets / over the points the triangulation kept there")
+print(f"{'frame':>5} {'fitted on':<14} {'PA-MPJPE':>9}  " + "  ".join(f"{n:>13}" for n in NAMES))
+for frame, label, pa, rms, fit in table:
+    print(f"{frame:>5} {label:<14} {pa:7.1f} mm  " + "  ".join(f"{rms[n][0]:5.1f} / {rms[n][1]:5.1f}" for n in NAMES))
+four = [row for row in table if row[1] == "all four"]
+four_view_rms = {n: max(row[3][n][1] for row in four) for n in NAMES}
+print("four-view keys, worst RMS per view over the triangulation's points:",
+      {n: round(v, 1) for n, v in four_view_rms.items()})
+print("no depth choice:", four[0][4].alternatives.reason)
+
+# %% [markdown]
+# One view leaves the depth open: cam01's own residuals are small, but the body it implies is
+# far from the triangulated one (and projects hundreds of pixels off in the other views).
+# Two views close most of it; four reach the triangulation within a few centimetres. The
+# remaining pixels are mostly the humanoid's shape against the detector's: BlazePose's points
+# are not joint centres, and side-on cam03 guesses its hidden side.
 
 # %% [markdown]
 # ## The markers for OpenSim
