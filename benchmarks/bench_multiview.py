@@ -54,11 +54,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from clips import DATA, W, H, clip_limits, mocap_paths, retargeted, truth_pose, world_points  # noqa: E402
+from clips import DATA, H, W, clip_limits, mocap_paths, retargeted, truth_pose, world_points  # noqa: E402
 from results import machine_info, publish  # noqa: E402
 
 import humocap  # noqa: E402
-from humocap import _quat  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
 from humocap.fit import MultiViewDragFit, fit_pose  # noqa: E402
 

@@ -31,8 +31,8 @@ from .camera import Camera
 from .errors import HumocapError
 from .skeleton import Skeleton, forward_kinematics
 
-__all__ = ["THRESHOLD_PX", "SIZE_PAIRS", "Markers", "Triangulation", "check_cameras", "fix_swaps", "lr_pairs", "triangulate",
-           "triangulate_landmarks"]
+__all__ = ["THRESHOLD_PX", "SIZE_PAIRS", "Markers", "Triangulation", "check_cameras", "fix_swaps", "lr_pairs",
+           "triangulate", "triangulate_landmarks"]
 
 #: Pose2Sim's reprojection threshold: a view further than this from the point is left out
 THRESHOLD_PX = 15.0

@@ -21,8 +21,9 @@ Conventions: pixels as :mod:`humocap.camera`; skeleton and poses as
 
 from .depth import DepthAlternative, branch, depth_alternatives, flip, inbetween
 from .limits import ANATOMICAL_LIMITS_DEG, LIMIT_SOURCES, anatomical_limits
-from .solve import DragFit, PoseFit, fit_pose
-from .views import MultiViewDragFit, MultiViewFit, NoDepthChoice, View
+from .solve import DragFit, PoseFit
+from .views import MultiViewDragFit, MultiViewFit, NoDepthChoice, View, fit_pose
 
-__all__ = ["fit_pose", "PoseFit", "DragFit", "MultiViewFit", "MultiViewDragFit", "View", "NoDepthChoice", "depth_alternatives", "DepthAlternative", "flip", "branch",
+__all__ = ["fit_pose", "PoseFit", "DragFit", "MultiViewFit", "MultiViewDragFit", "View", "NoDepthChoice",
+           "depth_alternatives", "DepthAlternative", "flip", "branch",
            "inbetween", "ANATOMICAL_LIMITS_DEG", "LIMIT_SOURCES", "anatomical_limits"]

@@ -166,7 +166,7 @@ def _rest_starts(model: Model, camera: Camera, tg: _setup.Targets, headings_deg)
     return State(t, q, e)
 
 
-def fit_pose(skeleton: Skeleton, camera: Camera, targets=None, *, init: Pose | None = None, weights=None,
+def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None = None, weights=None,
              limits="anatomical", prior: float = 0.03, loss: str = "huber", loss_scale_px: float = 10.0,
              flips: str = "auto", pinned: Mapping[str, str] | None = None,
              neighbours: Sequence[Pose] | None = None, neighbour_times: Sequence[float] | None = None,
@@ -176,12 +176,7 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets=None, *, init: Pose | N
     Parameters
     ----------
     skeleton : Skeleton
-    camera : Camera, or several views
-        Several calibrated cameras: a mapping camera name → ``(camera, targets)`` or a list
-        of ``(camera, targets)``, with ``targets=None``: one pose seen by all of them, lens
-        distortion included (:func:`humocap.fit.views.fit_views`; a
-        :class:`~humocap.fit.views.MultiViewFit`).  A camera with lens distortion goes
-        there too.
+    camera : Camera
     targets : mapping or array_like
         Point name (a joint or a site of ``skeleton.point_names``) → ``(u, v)`` pixels, or
         an array ``(P, 2)`` (joints then sites; ``(J, 2)`` for joints only) with NaN rows
@@ -230,20 +225,6 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets=None, *, init: Pose | N
         point, too few targets for a fit from the rest pose (saying which are missing),
         a targeted point of ``init`` behind the camera; or a bad argument.
     """
-    if targets is None or not isinstance(camera, Camera) or camera.has_distortion:   # several views
-        from . import views
-        if isinstance(camera, Camera):
-            if targets is None:
-                raise HumocapError("targets: expected a mapping of point names to (u, v) or an array (P, 2), "
-                                   "got None (several views: give camera=[(camera, targets), ...])")
-            camera, targets = [(camera, targets)], None
-        elif not views.is_views(camera):
-            raise HumocapError(f"camera: expected a humocap.camera.Camera (with targets) or views, a mapping "
-                               f"of camera names to (camera, targets), got {type(camera).__name__}")
-        return views.fit_views(skeleton, camera, targets, init=init, weights=weights, limits=limits, prior=prior,
-                               loss=loss, loss_scale_px=loss_scale_px, flips=flips, pinned=pinned,
-                               neighbours=neighbours, neighbour_times=neighbour_times,
-                               alternatives=alternatives, max_iter=max_iter, tol=tol)
     model = _setup.check_skeleton(skeleton)
     camera = _setup.check_camera(camera)
     tg = _setup.check_targets(model, camera, targets)

@@ -1,7 +1,9 @@
 """One pose fitted to the targets of several calibrated cameras at once (issue 12).
 
 One job: :func:`fit_views` (what ``fit_pose(skeleton, views)`` runs), its drag update
-:class:`MultiViewDragFit` and its result :class:`MultiViewFit`.
+:class:`MultiViewDragFit` and its result :class:`MultiViewFit`; and :func:`fit_pose`, the
+public ``humocap.fit.fit_pose``: the one-camera fit of :mod:`humocap.fit.solve` for one
+camera without lens distortion, :func:`fit_views` for several views or a distorted camera.
 
 **Views.**  ``views`` is a mapping camera name → ``(camera, targets)`` (or ``(camera,
 targets, weights)`` or a :class:`View`), e.g. built by :meth:`humocap.rig.Rig.views`, or a
@@ -34,7 +36,8 @@ stands out in a way a moved camera explains (:data:`OFF_VIEW_PX`, :attr:`MultiVi
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,12 +48,13 @@ from ..errors import HumocapError
 from ..motion import Pose
 from ..skeleton import Skeleton
 from . import _setup
+from . import solve as _solve
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model, ViewRows
 from .depth import branches_of_state, limbs
-from .solve import MIN_TARGETS_FROM_REST, RELAXED_START_DEG, START_HEADINGS_DEG, TORSO, PoseFit, fit_pose
+from .solve import MIN_TARGETS_FROM_REST, RELAXED_START_DEG, START_HEADINGS_DEG, TORSO, PoseFit
 
-__all__ = ["View", "MultiViewFit", "NoDepthChoice", "MultiViewDragFit", "fit_views", "is_views",
+__all__ = ["fit_pose", "View", "MultiViewFit", "NoDepthChoice", "MultiViewDragFit", "fit_views", "is_views",
            "SWAP_GAIN", "SWAP_GROUPS"]
 
 #: Relative cost decrease for which a view's exchanged left/right labels are kept.
@@ -665,7 +669,7 @@ def _single(skeleton: Skeleton, v: _Checked, **options) -> MultiViewFit:
     full[v.tg.idx] = uv
     wts = np.ones(model.n_points)
     wts[v.tg.idx] = v.w
-    r = fit_pose(skeleton, cam, full, weights=wts, **options)
+    r = _solve.fit_pose(skeleton, cam, full, weights=wts, **options)
     st = _setup.state_from_pose(model, r.pose)
     P, W, _ = model.fk(st.t, st.q, st.e)
     X = model.points(P, W)[0]
@@ -764,3 +768,30 @@ class MultiViewDragFit:
         st, _, it, conv = solve(self._pb, self._st, max_iter=self.max_iter, tol=self.tol, mu0=1e-3)
         self._st = st
         return _result(model, self._checked, self._pb, st, bool(conv[0]), int(it.sum()), self._ref.e[0, 0], {})
+
+
+@functools.wraps(_solve.fit_pose)
+def fit_pose(skeleton: Skeleton, camera, targets=None, **options) -> PoseFit:
+    if isinstance(camera, Camera) and not camera.has_distortion:
+        return _solve.fit_pose(skeleton, camera, targets, **options)       # the one-camera fit, as it was
+    if isinstance(camera, Camera):
+        if targets is None:
+            raise HumocapError("targets: expected a mapping of point names to (u, v) or an array (P, 2), got None "
+                               "(several views: give camera=[(camera, targets), ...])")
+        camera, targets = [(camera, targets)], None
+    elif not is_views(camera):
+        raise HumocapError(f"camera: expected a humocap.camera.Camera (with targets) or views, a mapping of camera "
+                           f"names to (camera, targets), got {type(camera).__name__}")
+    return fit_views(skeleton, camera, targets, **options)
+
+
+fit_pose.__doc__ = (_solve.fit_pose.__doc__ or "") + """
+    Several views
+    -------------
+    ``camera`` may instead be several calibrated cameras: a mapping camera name →
+    ``(camera, targets[, weights])`` (e.g. :meth:`humocap.rig.Rig.views`) or a list of
+    those, with ``targets=None``: one pose seen by all of them, each camera's lens
+    distortion included (:func:`humocap.fit.views.fit_views`, a
+    :class:`~humocap.fit.views.MultiViewFit`).  One camera with lens distortion goes there
+    too (its lens undone on the targets).
+"""

@@ -222,7 +222,7 @@ for frame in (FRAME, 20, 80):
 
 print("RMS px per view: over all its targets / over the points the triangulation kept there")
 print(f"{'frame':>5} {'fitted on':<14} {'PA-MPJPE':>9}  " + "  ".join(f"{n:>13}" for n in NAMES))
-for frame, label, pa, rms, fit in table:
+for frame, label, pa, rms, _ in table:
     print(f"{frame:>5} {label:<14} {pa:7.1f} mm  " + "  ".join(f"{rms[n][0]:5.1f} / {rms[n][1]:5.1f}" for n in NAMES))
 four = [row for row in table if row[1] == "all four"]
 four_view_rms = {n: max(row[3][n][1] for row in four) for n in NAMES}
