@@ -312,7 +312,10 @@ def clip_fits(keys, cache: Path):
             for n in names:
                 cam, tg, _ = views[n]
                 idx = [sk.point_names.index(p) for p in tg]
-                e2 = np.sum((cam.project(Y[idx]) - np.array(list(tg.values()))) ** 2, -1)
+                if n in r.residuals_by_view and n not in r.adjusted:   # against the labels it kept (a swap undone)
+                    e2 = r.residuals_by_view[n][idx] ** 2
+                else:
+                    e2 = np.sum((cam.project(Y[idx]) - np.array(list(tg.values()))) ** 2, -1)
                 rms[n] = float(np.sqrt(np.mean(e2)))
                 kept = np.array([bool(used[n][key, markers.names.index(p)]) for p in tg])
                 rms_used[n] = float(np.sqrt(np.mean(e2[kept]))) if kept.any() else float("nan")
@@ -330,7 +333,8 @@ def clip_lines(keys, cache: Path, failed: list[str]) -> list[str]:
            f"the triangulated points (`Markers.humanoid`: {height:.2f} m, segment scales by least squares); each "
            "key fitted from the rest pose on the views named, targets the mapped landmarks of visibility ≥ 0.5 "
            "weighted by it. RMS px in every view, fitted or not: over all of that view's targets / over those the "
-           "triangulation used (the points Pose2Sim's 15 px rule kept in that view).", "",
+           "triangulation used (the points Pose2Sim's 15 px rule kept in that view); a fitted view against the "
+           "labels the fit kept (a left/right swap undone) and in its calibrated camera.", "",
            "| key | fitted on | PA-MPJPE mm vs triangulated | " + " | ".join(f"{n} RMS px" for n in names)
            + " | s | labels exchanged / camera re-posed |",
            "|---|---|---|" + "---|" * len(names) + "---|---|"]

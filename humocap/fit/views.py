@@ -74,12 +74,15 @@ SWAP_TIE = 0.25
 #: A wrong label costs at most this many pixels (squared) in the views' disagreement.
 CONSISTENCY_CAP_PX = 40.0
 
-#: A view whose RMS is above this (px) may have a camera that moved since its calibration:
-#: its pose is re-estimated from the fitted body, and kept when that view's RMS falls to
+#: A view whose RMS is above :data:`OFF_VIEW_PX` (px) and :data:`OFF_RATIO` times the
+#: other views' median may have a camera that moved since its calibration: its pose is
+#: re-estimated from the fitted body, and kept when that view's RMS falls to
 #: :data:`OFF_GAIN` of what it was (noise alone gives about 0.95) and the RMS over every
-#: view falls too (:attr:`MultiViewFit.adjusted`).
+#: view falls too (:attr:`MultiViewFit.adjusted`).  A side view whose detector guesses its
+#: hidden side stands out less than that.
 OFF_VIEW_PX = 3.0
-OFF_GAIN = 0.75
+OFF_RATIO = 2.0
+OFF_GAIN = 0.6
 #: Most rounds of re-posing that camera and refitting the body.
 OFF_ROUNDS = 6
 #: Farthest (m) a re-posed camera may move: beyond, the view is more likely wrong than moved.
@@ -487,7 +490,8 @@ def _drop_outliers(model, checked, lim, ref, st, cost, conv, opts, max_iter, tol
 
 
 def _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts, max_iter, tol):
-    """Each of the (up to two) worst views above :data:`OFF_VIEW_PX` in turn: its camera
+    """Each of the (up to two) worst views above :data:`OFF_VIEW_PX` and :data:`OFF_RATIO`
+    times the others' median in turn: its camera
     re-posed on the fitted body and the body refitted, up to :data:`OFF_ROUNDS` times
     (while that view's RMS falls); the best kept when that view's
     RMS falls to :data:`OFF_GAIN` of what it was, the RMS over every view falls too and the
@@ -497,7 +501,7 @@ def _adjust_cameras(model, checked, lim, ref, st, cost, conv, opts, max_iter, to
     before = float(np.sqrt(np.mean(rms ** 2)))
     best, n = None, 0
     for k in np.argsort(-rms)[:2]:
-        if len(checked) < 2 or not rms[k] > OFF_VIEW_PX:
+        if len(checked) < 2 or not (rms[k] > OFF_VIEW_PX and rms[k] > OFF_RATIO * np.median(np.delete(rms, k))):
             break
         new, one, last = list(checked), st, rms[k]
         for _ in range(OFF_ROUNDS):
