@@ -13,7 +13,10 @@ damped by Marquardt's ``μ · diag(H)``.  Box limits: an angle at its bound whos
 leave the box is held there for that step (an active set), the rest of the step is
 re-solved, and the result is clipped into the box.  A trial step costs one evaluation
 without derivatives (:func:`residuals`); the normal equations (:func:`normal_equations`)
-are formed only where the step is taken.  Everything trusts its input.
+are formed only where the step is taken.  With ``Problem.views`` the targets are the rows
+of several cameras (:class:`humocap.fit._model.ViewRows`) sharing the one state; targets
+and weights may also differ per pose of the batch ((B, n, 2), (B, n)).  Everything trusts
+its input.
 """
 
 from __future__ import annotations

@@ -24,7 +24,11 @@ through the joint's centre ``P_j``; with ``g`` a row of the pinhole's ``du/dX``
 (``u = f x/z + cx``: ``g_u = f/z (1, 0, -x/z)``) and ``m = X × g``, the pixel moves by
 ``g · (a × (X - P_j)) = m · a + g · (P_j × a)``, and by ``g · R_c`` for the translation.
 So the whole Jacobian is one product ``[g | m] (2 n, 6) @ Q (6, N)`` masked to the
-joints that move each point (:meth:`Model.pixel_jacobian`).  :meth:`Model.fk` and
+joints that move each point (:meth:`Model.pixel_jacobian`).  Several cameras
+(:class:`ViewRows`, :meth:`Model.views_jacobian`): the kinematics in the world frame
+once, each row's point then seen by its own camera; the same product with
+``g = (du/dXc) R_v`` and world-frame ``Q``.  Focal lengths fx and fy may differ.
+:meth:`Model.fk` and
 :meth:`Model.points` give the same in the world frame for the rest of the package.
 Everything trusts its input (checked by the public functions).
 """
