@@ -238,16 +238,17 @@ def drag_speed(rounds: int) -> tuple[np.ndarray, float]:
     cams = random_rig(rng, pose.root_position, X, 4)
     views = {f"c{i}": (c, c.project(X)) for i, c in enumerate(cams)}
     wrist = sk.point_names.index("l_wrist")
-    times, rms = [], float("nan")
+    times, cpu, rms = [], [], float("nan")
     d = MultiViewDragFit(sk, views, init=pose)
     d.move("c0", "l_wrist", views["c0"][1][wrist] + [3.0, -2.0])      # warm: caches
     for _ in range(rounds):
         d = MultiViewDragFit(sk, views, init=pose)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = d.move("c0", "l_wrist", views["c0"][1][wrist] + [15.0, -10.0])
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         rms = r.rms_px
-    return np.array(times), rms
+    return np.array(times), np.array(cpu), rms
 
 
 def clip_landmarks(rig, cache: Path) -> dict[str, np.ndarray]:
@@ -373,12 +374,15 @@ def main() -> None:
     load = open("/proc/loadavg").read().split()[0]
     body = [f"{time.strftime('%Y-%m-%d %H:%M')}; {machine_info(f'numpy {np.__version__}')}; load average {load} "
             "at the start (a shared machine: timings scale with it)", ""]
-    times, rms = drag_speed(10 if args.quick else 40)
+    times, cpu, rms = drag_speed(10 if args.quick else 40)
     med = np.median(times) * 1000
+    load_after = open("/proc/loadavg").read().split()[0]
     body += [f"**Drag update on 4 views** (`MultiViewDragFit.move`, 28 targets a view, distorted cameras, one "
-             f"target moved 15 px, warm start, tol 1e-3): median {med:.1f} ms, p90 "
-             f"{np.percentile(times, 90) * 1000:.1f} ms over {len(times)} rounds (RMS {rms:.2f} px over every "
-             f"view's targets). Target ≤ 30 ms: {'PASS' if med <= 30 else 'FAIL'}.", ""]
+             f"target moved 15 px, warm start, tol 1e-3): median {med:.1f} ms wall, p90 "
+             f"{np.percentile(times, 90) * 1000:.1f} ms, CPU median {np.median(cpu) * 1000:.1f} ms (what the load "
+             f"does not inflate; the process may use 2 threads) over {len(times)} rounds at load {load} → "
+             f"{load_after} (RMS {rms:.2f} px over every view's targets). Target ≤ 30 ms: "
+             f"{'PASS' if med <= 30 else 'FAIL'}.", ""]
     if med > 30:
         failed.append(f"4-view drag update median {med:.1f} ms > 30 ms")
     t0 = time.perf_counter()
