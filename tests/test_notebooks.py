@@ -240,8 +240,10 @@ def test_several_cameras_notebook_triangulates_the_four_views(shared_data):
     from humocap.io import trc
 
     with execute_notebook("06_several_cameras.ipynb") as run:
-        median, per_view, path, names, seconds = run.values(
-            "median_px", "per_view", "str(trc_path)", "list(markers.names)", "detect_seconds")
+        median, per_view, path, names, seconds, table, editor_rms, editor_views = run.values(
+            "median_px", "per_view", "str(trc_path)", "list(markers.names)", "detect_seconds",
+            "[(f, label, pa) for f, label, pa, _, _ in table]", "editor_rms",
+            "{n: len(editor.session.view_targets(n)) for n in editor.views}")
         assert not [e for e in run.stderr if "Error" in e or "Traceback" in e], run.stderr
         assert len(run.images) == 2                      # the four views, the errors + the points
     assert median <= 15.0 and all(v <= 15.0 for v in per_view.values()), per_view
@@ -252,3 +254,10 @@ def test_several_cameras_notebook_triangulates_the_four_views(shared_data):
     back = trc.read(path)
     assert list(back.markers) == names == list(dict.fromkeys(names)) and back.points.shape == (100, 20, 3)
     assert seconds < 600                                 # a hang guard
+    # one view leaves the depth open; four views close it (PA-MPJPE against the triangulation)
+    for frame in {f for f, _, _ in table}:
+        pa = {label: v for f, label, v in table if f == frame}
+        assert pa["all four"] < pa["cam01 alone"], (frame, pa)
+    # the rig editor's Propose: both views' landmarks became targets, the pose near them
+    assert sorted(editor_views) == ["cam01", "cam03"] and min(editor_views.values()) >= 12, editor_views
+    assert all(v < 40.0 for v in editor_rms.values()), editor_rms

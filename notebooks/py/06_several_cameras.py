@@ -238,6 +238,28 @@ print("no depth choice:", four[0][4].alternatives.reason)
 # are not joint centres, and side-on cam03 guesses its hidden side.
 
 # %% [markdown]
+# ## Posing on the views yourself
+#
+# `RigEditor` shows the views side by side, the humanoid drawn through each calibrated camera
+# (lens included) and a handle on every joint and site in every view. **Propose** runs the
+# detector in every view and fits the one pose to all of them; a handle dragged in any view sets
+# that point's target there, and the model follows in every view. Each view's title gives its
+# RMS; there is no depth to flip. The key file keeps the rig's cameras and every view's targets
+# (format version 3). Here cam01 and cam03, the humanoid sized to the triangulated markers,
+# frame 50 proposed.
+
+# %%
+from humocap.widgets.rig_editor import RigEditor
+
+editor_path = Path(tempfile.mkdtemp()) / "pose2sim.humocap.json"
+editor = RigEditor(rig, editor_path, views=["cam01", "cam03"], cameras=cameras, skeleton=subject, view_width=270)
+editor.go_to(50)
+editor.propose()
+editor_rms = editor.session.rms_by_view()
+print("proposed on frame 50, RMS per view:", {n: round(v, 1) for n, v in editor_rms.items()})
+editor
+
+# %% [markdown]
 # ## The markers for OpenSim
 #
 # `trc.write` writes OpenSim's marker file (millimetres, +Y up, NaN where a marker has no 3D
