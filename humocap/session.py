@@ -48,6 +48,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 import weakref
 from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
@@ -58,7 +59,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .camera import Camera
-from .errors import HumocapError
+from .errors import GimbalLockWarning, HumocapError
 from .interpolation import METHODS, Method
 from .io import files, keyframes
 from .io.files import FileStamp, WriteConflict
@@ -325,8 +326,12 @@ class PoseSession(AssistedPosing):
 
     @property
     def euler(self) -> np.ndarray:
-        """The current pose's Euler angles (J, 3), radians: as entered, or decomposed."""
-        return self.pose.euler_angles(self.skeleton)
+        """The current pose's Euler angles (J, 3), radians: as entered, or decomposed (an
+        in-between at gimbal lock gets an equivalent triple, its third angle zero, without a
+        :class:`~humocap.errors.GimbalLockWarning`: the sliders show it, nothing is lost)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", GimbalLockWarning)
+            return self.pose.euler_angles(self.skeleton)
 
     # ------------------------------------------------------------------ navigation
     def go_to(self, frame: int) -> Pose:

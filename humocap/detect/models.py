@@ -15,6 +15,7 @@ working model whose tensors have other shapes, as built for another version.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import subprocess
@@ -113,9 +114,33 @@ def _interpreter_class():
     return Interpreter
 
 
+@contextlib.contextmanager
+def _native_stderr_quiet():
+    """The runtime's C++ logger writes "INFO: Created TensorFlow Lite XNNPACK delegate for
+    CPU." to file descriptor 2 when a model's tensors are allocated, and no API of the
+    Python package turns it off; a notebook shows it as a red stderr line.  Descriptor 2 goes
+    to the null device meanwhile (a fraction of a second, once per model; anything another
+    thread writes to it then is lost)."""
+    try:
+        saved = os.dup(2)
+    except OSError:                                # no descriptor 2: nothing to quiet
+        yield
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        sys.stderr.flush()
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
 def _interpreter(content: bytes, num_threads: int | None, interpreter_class):
-    interpreter = interpreter_class(model_content=content, num_threads=num_threads)
-    interpreter.allocate_tensors()
+    with _native_stderr_quiet():
+        interpreter = interpreter_class(model_content=content, num_threads=num_threads)
+        interpreter.allocate_tensors()
     return interpreter
 
 

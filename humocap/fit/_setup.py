@@ -189,7 +189,9 @@ def state_from_pose(model: Model, pose: Pose, limits: np.ndarray | None = None) 
     """The solver's state of ``pose``; with ``limits``, an XYZ joint whose Euler triple lies
     beyond them takes the same rotation's triple with the least excess
     (:func:`humocap.fit._legal.equivalent_inside`: nothing moves)."""
-    e = np.array(pose.euler_angles(model.skeleton), dtype=float)
+    with warnings.catch_warnings():       # a start at gimbal lock: any triple of its rotation will do
+        warnings.simplefilter("ignore", GimbalLockWarning)
+        e = np.array(pose.euler_angles(model.skeleton), dtype=float)
     if limits is not None:
         xyz = np.array([o == "XYZ" for o in model.skeleton.euler_orders])
         xyz[0] = False
