@@ -39,11 +39,26 @@ __all__ = ["DepthAlternative", "limbs", "branch", "flip", "depth_alternatives",
            "neighbour_directions", "inbetween",
            "KAPPA_LIMIT", "KAPPA_PRIOR", "KAPPA_NEIGHBOURS"]
 
-#: Ranking weights (px² per rad²) of a raw flip's limit violation, its distance to the
-#: prior pose and its bone directions' distance to the neighbouring keys.
+#: Ranking weights (px² per rad²) of a branch's limit violation (what is left beyond the
+#: limits once the flip is brought inside them where the same points allow it), its
+#: distance to the prior pose and its bone directions' distance to the neighbouring keys.
+#: Both branches of a limb are scored alike: the pose's own as it is, the other as its
+#: flip kept inside the limits and refitted inside them (a raw flip's excess, against a
+#: pose fitted inside the limits, favoured whichever branch the pose was on: from a fit on
+#: the wrong branch the truth came first on 66 % of limbs, against 92 % from the true
+#: one, bench_fit's oracle).
 KAPPA_LIMIT = 2000.0
 KAPPA_PRIOR = 100.0
 KAPPA_NEIGHBOURS = 2000.0
+
+#: Solver iterations that refit each flipped pose before it is scored.
+REFIT_ITER = 25
+
+#: How much better (px², in the ranking's score) another branch must be for a fit from the
+#: user's pose (``init``) to take it instead of the pose's own: the neighbouring keys'
+#: direction 10° nearer.  Below it the branches are a near tie, and a limb that flipped on
+#: one release and back on the next would jump in 3D with no new evidence about it.
+KEEP_MARGIN = KAPPA_NEIGHBOURS * np.radians(10.0) ** 2
 
 
 @dataclass(frozen=True)
@@ -67,7 +82,10 @@ class DepthAlternative:
     rms_px : float
         Reprojection RMS of this pose over the targets.
     limit_deg : float
-        How far (degrees, summed over angles) the raw flip goes beyond the joint limits.
+        How far (degrees, summed over angles) this branch lies beyond the joint limits:
+        the pose's own as given; the other branch's flip once brought inside the limits
+        where the same points allow it (another Euler triple, a turn of a segment about
+        its bone), before the refit.
     prior_deg : float
         Geodesic angle (degrees, summed over the limb's joints) from the prior pose.
     neighbours_deg : float
@@ -443,13 +461,16 @@ def chains(model: Model) -> list[list[int]]:
 
 def choose_flips(model: Model, camera, pb_factory, st: State, ref: State, limits: np.ndarray,
                  neighbour_dirs, targeted: set[int], pinned: Mapping[int, str],
-                 refit_iter: int = 15):
+                 refit_iter: int = 25, margin: float = 0.0):
     """Per chain of limbs, the combination of branches with the lowest score; ``pinned``
     limbs keep the branch given.  Every combination of every chain (up to 2³ - 1 per
-    chain) is flipped, refitted (a batch of the solver) and scored; the best of each
-    chain are applied together (kept inside the limits, :func:`flip_state`) and refitted.
-    ``pb_factory(start_state, admit=False)`` builds the refit problem (``admit``: the box
-    admits the start's angles, for the raw candidates).  Returns the state and the number of solver iterations spent."""
+    chain) is flipped (kept inside the limits where the same points allow it,
+    :func:`flip_state`), refitted inside the limits (a batch of the solver) and scored as
+    :func:`depth_alternatives` scores; the best of each chain are applied together and
+    refitted.  ``pb_factory(start_state)`` builds the refit problem.  ``margin`` (px²): how much lower
+    a combination's score must be than the start's branches' to be taken (a fit from the
+    user's pose keeps near ties, :data:`KEEP_MARGIN`).  Returns the state and the number
+    of solver iterations spent."""
     import itertools
 
     spent = 0
@@ -472,8 +493,8 @@ def choose_flips(model: Model, camera, pb_factory, st: State, ref: State, limits
             for combo in itertools.combinations(free, k):
                 s_ = st
                 try:
-                    for j in combo:                # parents first
-                        s_, _ = flip_state(model, camera, s_, j)      # raw: its excess is scored
+                    for j in combo:                # parents first, each inside the limits if it can be
+                        s_, _ = flip_state(model, camera, s_, j, limits=limits)
                 except HumocapError:
                     continue
                 cands.append(s_)
@@ -481,13 +502,13 @@ def choose_flips(model: Model, camera, pb_factory, st: State, ref: State, limits
     if not cands:
         return st, spent
     raw = _stack(cands)
-    fit, cost, it, _ = solve(pb_factory(raw, admit=True), raw, max_iter=refit_iter)
+    fit, cost, it, _ = solve(pb_factory(raw), raw, max_iter=refit_iter)
     spent += int(it.max())
     cost0 = evaluate(pb_factory(st), st, jacobian=False)[0]
     best: dict[int, tuple[float, tuple]] = {}
     for g, (chain, _) in enumerate(groups):
         lf, pf, nf = score_terms(model, st, chain[0], limits, ref, neighbour_dirs)
-        best[g] = (float(_score(cost0, lf, pf, nf)[0]), ())
+        best[g] = (float(_score(cost0, lf, pf, nf)[0]) - margin, ())
     for n, (g, combo) in enumerate(owner):
         one = State(fit.t[n:n + 1], fit.q[n:n + 1], fit.e[n:n + 1])
         rawn = State(raw.t[n:n + 1], raw.q[n:n + 1], raw.e[n:n + 1])
@@ -597,20 +618,20 @@ def depth_alternatives(skeleton, camera, pose: Pose, targets, *, neighbours: Seq
 
     def factory(start):
         return _setup.build_problem(model, camera, tg, w, lim, ref, start, prior=prior, loss=loss,
-                                    scale_px=loss_scale_px, admit_start=True)
+                                    scale_px=loss_scale_px)
 
     out: dict[str, list[DepthAlternative]] = {}
-    flips = {}                                    # limb → (raw flip, exact): refitted in one batch
+    flips = {}                                    # limb → (flip, exact): refitted in one batch
     for j, p in limbs(model):
         if p in targeted:
-            try:
-                flips[j] = flip_state(model, camera, st, j)      # raw: its excess is scored
+            try:                                  # inside the limits where the same points allow it
+                flips[j] = flip_state(model, camera, st, j, limits=lim)
             except HumocapError:
                 pass
     fitted = {}
     if flips and refit:
         raws = _stack([r for r, _ in flips.values()])
-        fit_all = solve(factory(raws), raws, max_iter=15)[0]
+        fit_all = solve(factory(raws), raws, max_iter=REFIT_ITER)[0]
         for n, j in enumerate(flips):
             fitted[j] = State(fit_all.t[n:n + 1], fit_all.q[n:n + 1], fit_all.e[n:n + 1])
     for j, p in limbs(model):

@@ -35,9 +35,10 @@ from ..skeleton import Skeleton
 from . import _setup
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model, camera_base
-from .depth import branches_of_state, choose_flips, depth_alternatives, flip_state, limbs, neighbour_directions
+from .depth import KEEP_MARGIN, branches_of_state, choose_flips, depth_alternatives, flip_state, limbs, neighbour_directions
 
-__all__ = ["PoseFit", "fit_pose", "DragFit", "TORSO", "START_HEADINGS_DEG"]
+__all__ = ["PoseFit", "fit_pose", "release_fit", "DragFit", "TORSO", "START_HEADINGS_DEG", "RESTART_PX",
+           "RESTART_TARGETS"]
 
 #: Points that hold the body's position and orientation: a fit from the rest pose needs
 #: two of them.
@@ -61,6 +62,12 @@ BRANCH_ITER = 30
 
 #: Fewest targets a fit from the rest pose needs.
 MIN_TARGETS_FROM_REST = 4
+
+#: A release fit (:func:`release_fit`) that stays further than this from its targets (RMS
+#: px), with at least RESTART_TARGETS of them, is fitted again from the default start,
+#: and the closer fit kept.
+RESTART_PX = 3.0
+RESTART_TARGETS = 6
 
 
 @dataclass(frozen=True, eq=False)
@@ -278,7 +285,8 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
         ref = _setup.state_from_pose(model, pose0, lim)
         _check_in_front(model, camera, ref, tg)
         st, cost_best, n_it, converged = _finish(model, camera, tg, w, lim, ref, ref, prior, loss,
-                                                 loss_scale_px, flips, pins, nbd, max_iter, tol)
+                                                 loss_scale_px, flips, pins, nbd, max_iter, tol,
+                                                 margin=KEEP_MARGIN)
         iterations += n_it
         root_near = ref.e[0, 0]
 
@@ -291,6 +299,31 @@ def fit_pose(skeleton: Skeleton, camera: Camera, targets, *, init: Pose | None =
         out = PoseFit(out.pose, out.residuals_px, out.rms_px, out.converged, out.iterations, alts,
                       out.branches, out.point_names, out.cost)
     return out
+
+
+def release_fit(skeleton: Skeleton, camera: Camera, targets, *, init: Pose,
+                neighbours: Sequence[Pose] | None = None, neighbour_times: Sequence[float] | None = None,
+                pinned: Mapping[str, str] | None = None, limits="anatomical", weights=None) -> PoseFit:
+    """The fit of a drag's release in the editor (:mod:`humocap.posing`; the scripted
+    operator of ``benchmarks/bench_assist.py`` calls it too): :func:`fit_pose` from
+    ``init`` (the pose at the release) with the neighbouring keys deciding the depth
+    branches, the pinned branches kept and the alternatives ranked.  When that fit stays
+    further than :data:`RESTART_PX` from its targets with at least
+    :data:`RESTART_TARGETS` of them (a local minimum the start led into), the targets are
+    also fitted from the default start (the rest pose at several headings) and the closer
+    fit is kept.  Arguments and errors as :func:`fit_pose`."""
+    result = fit_pose(skeleton, camera, targets, init=init, weights=weights, limits=limits, pinned=pinned,
+                      neighbours=neighbours, neighbour_times=neighbour_times, alternatives=True)
+    n = len(_setup.check_targets(_setup.check_skeleton(skeleton), camera, targets))
+    if result.rms_px > RESTART_PX and n >= RESTART_TARGETS:
+        try:
+            fresh = fit_pose(skeleton, camera, targets, weights=weights, limits=limits, pinned=pinned,
+                             neighbours=neighbours, neighbour_times=neighbour_times, alternatives=True)
+        except HumocapError:                      # the default start cannot take these targets
+            return result
+        if fresh.rms_px < result.rms_px:
+            result = fresh
+    return result
 
 
 def _result(model: Model, camera: Camera, tg: _setup.Targets, pb, st: State, converged: bool, iterations: int,
@@ -389,8 +422,11 @@ class DragFit:
                        self._ref.e[0, 0])
 
 
-def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins, nbd, max_iter, tol):
-    """Full fit of one start, then the depth branches; (state, cost, iterations, converged)."""
+def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins, nbd, max_iter, tol,
+            margin: float = 0.0):
+    """Full fit of one start, then the depth branches; (state, cost, iterations, converged).
+    ``margin``: see :func:`~humocap.fit.depth.choose_flips` (a start the user posed keeps
+    its branches on near ties)."""
     def factory(start, admit=False):
         return _setup.build_problem(model, camera, tg, w, lim, ref, start, prior=prior, loss=loss,
                                     scale_px=scale, admit_start=admit)
@@ -401,7 +437,7 @@ def _finish(model, camera, tg, w, lim, ref, st, prior, loss, scale, flips, pins,
     n = int(it.sum())
     if flips == "auto" or pins:
         targeted = set(tg.idx.tolist()) if flips == "auto" else set()
-        st, spent = choose_flips(model, camera, factory, st, ref, lim, nbd, targeted, pins)
+        st, spent = choose_flips(model, camera, factory, st, ref, lim, nbd, targeted, pins, margin=margin)
         n += spent
         pb = factory(st)
         st, cost, it, conv = solve(pb, st, max_iter=max_iter, tol=tol)
