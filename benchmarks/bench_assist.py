@@ -41,9 +41,10 @@ That placement is not counted as an action (it is the same for both operators).
   first; flips come before drags.
 * else a *drag*: the point (joint or site) with the worst residual to its true pixel gets
   that pixel as its target, and the pose is fitted as the editor fits on release
-  (``humocap.posing``): ``fit_pose(sk, cam, targets_so_far, init=pose_before,
-  neighbours=[previous key], alternatives=True, pinned=flipped, limits=clip_limits)``
-  (automatic flips for the limbs not pinned).  The only neighbouring key an operator
+  (``humocap.posing`` calls the same function): ``release_fit(sk, cam, targets_so_far,
+  init=pose_before, neighbours=[previous key], pinned=flipped, limits=clip_limits)``
+  (``fit_pose`` with the alternatives ranked and automatic flips for the limbs not pinned,
+  refitted from the default start when it stays > 3 px from ≥ 6 targets).  The only neighbouring key an operator
   honestly has in one pass is its own previous posed key (the next is not posed yet); the
   first key of a clip has none.
 
@@ -65,7 +66,7 @@ lowers the measure (a *stall*).
 **Figures.**  Per clip and overall: the median actions per key of each operator, a key
 not accepted counting as its operator's cap; the ratio of the medians; keys accepted; the
 same on the keys both operators accepted; the handle operator's actions until RMS and
-MPJPE were met (limits aside); wall-clock time per key and per ``fit_pose`` call (this
+MPJPE were met (limits aside); wall-clock time per key and per release fit (this
 shared machine).  By default the first :data:`DEFAULT_KEYS` keys of each clip
 (``--max-keys 0``: all 332 keys, one to two hours here at 14 s (handles) and 5 s (sliders) per key).
 
@@ -95,7 +96,7 @@ import humocap  # noqa: E402
 from humocap import forward_kinematics  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
 from humocap.errors import GimbalLockWarning, HumocapError  # noqa: E402
-from humocap.fit import branch, fit_pose, flip  # noqa: E402
+from humocap.fit import branch, flip, release_fit  # noqa: E402
 from humocap.rotations import (  # noqa: E402
     matrix_from_quat,
     quat_from_euler,
@@ -252,8 +253,7 @@ def handle_operator(sk, cam, judge: Judge, start, prev_key, lim, rng, drop_noise
         out.dragged.append(sk.point_names[p])
         t = time.perf_counter()
         try:
-            fit = fit_pose(sk, cam, targets, init=pose, neighbours=nbrs, alternatives=True, limits=lim,
-                           pinned=pins or None)
+            fit = release_fit(sk, cam, targets, init=pose, neighbours=nbrs, limits=lim, pinned=pins or None)
         except HumocapError as exc:                # counted; the pose stays as it was
             out.errors.append(f"{sk.point_names[p]}: {exc}")
             out.fit_seconds.append(time.perf_counter() - t)
@@ -525,7 +525,7 @@ def tables(groups: dict[str, tuple[list, list]]) -> list[str]:
             "| clip | handles: median actions without the first key | to RMS ≤ 3 px and MPJPE ≤ 30 mm "
             "(keys reached) | keys both accepted "
             "| handles / sliders median there | ratio there | s per key: handles / sliders "
-            "| `fit_pose` calls | ms per call: median / p90 |",
+            "| release fits | ms per fit: median / p90 |",
             "|---|---|---|---|---|---|---|---|---|"]
     for name, (h, s) in groups.items():
         f = figures(h, s)
@@ -579,7 +579,7 @@ def diagnose(hand: list[KeyResult]) -> list[str]:
                    f"{np.percentile(log[:, 2], 90):.0f} mm) and the points without a target by "
                    f"{np.median(log[:, 3]):.1f} px (median over the drags of their median; p90 "
                    f"{np.percentile(log[:, 3], 90):.1f} px).")
-    for kind, what in (("flip", "operator's flips (`flip`)"), ("drag", "fits after a drag (`fit_pose`)")):
+    for kind, what in (("flip", "operator's flips (`flip`)"), ("drag", "fits after a drag (`release_fit`)")):
         acts = [v for k in hand for knd, v in k.new_violations if knd == kind]
         bad = collections.Counter(a for v in acts for a in v)
         if acts:
@@ -591,7 +591,7 @@ def diagnose(hand: list[KeyResult]) -> list[str]:
         out.append(f"- Keys that met RMS and MPJPE but ended with an angle beyond the limits: {len(limits_only)}.")
     errs = [e for k in hand for e in k.errors]
     if errs:
-        out.append(f"- `fit_pose` raised on {len(errs)} drags, e.g. {errs[0]}")
+        out.append(f"- `release_fit` raised on {len(errs)} drags, e.g. {errs[0]}")
     out.append("")
     out.append("| clip | frame | actions | flips | accepted | RMS px | MPJPE mm | worst joint (3D) "
                "| beyond the limits |")
@@ -654,8 +654,8 @@ def main() -> None:
             "(1920×1080, f 1000–1500 px, 2.5–6 m, seeded); limits: anatomical, widened per clip to admit the truth. "
             "Accepted: RMS over the 28 joints and sites ≤ 3 px, root-relative MPJPE ≤ 30 mm, no limit violated. "
             f"Handles: a drag of the worst point to its true pixel (drop σ {args.drop_noise:g} px), then "
-            "`fit_pose(sk, cam, targets, init=pose_before, neighbours=[previous key], alternatives=True, "
-            "pinned=flipped)` as the editor's release; or a flip (`flip(pose, limb)`, pinned) when a targeted "
+            "`release_fit(sk, cam, targets, init=pose_before, neighbours=[previous key], pinned=flipped)`, "
+            "the editor's release; or a flip (`flip(pose, limb)`, pinned) when a targeted "
             f"limb is on the wrong branch and the flip is > {FLIP_GAIN_MM:g} mm MPJPE better; the operator gives "
             f"up (*stuck*) when the same drag comes again after it changed nothing; cap {HANDLE_CAP}. Sliders: 51, "
             f"greedy, each action the one slider whose 1D optimum (grid {SLIDER_GRID} + golden section) lowers "

@@ -53,9 +53,10 @@ DRAG_TOL = 1e-3
 #: latency, profiled").
 DRAG_MAX_ITER = 10
 #: A release whose fit stays further than this from its targets (RMS px), with at least
-#: RESTART_TARGETS of them, is fitted again from the default start, and the closer fit kept.
-RESTART_PX = 3.0
-RESTART_TARGETS = 6
+#: RESTART_TARGETS of them, is fitted again from the default start, and the closer fit kept
+#: (:func:`humocap.fit.release_fit`, whose numbers these are).
+RESTART_PX = fit.solve.RESTART_PX
+RESTART_TARGETS = fit.solve.RESTART_TARGETS
 
 
 @dataclass
@@ -383,19 +384,8 @@ class AssistedPosing:
 
     def _full_fit(self, uv: dict, init: Pose) -> fit.PoseFit:
         (neighbours, times), pinned = self._neighbours(), self.branches or None
-        result = fit.fit_pose(self.skeleton, self.camera, uv, init=init, neighbours=neighbours,
-                              neighbour_times=times, alternatives=True, pinned=pinned)
-        if result.rms_px > RESTART_PX and len(uv) >= RESTART_TARGETS:
-            # stuck in a local minimum that the user's start led into: also fit from the
-            # default start (the rest pose at several headings) and keep the closer fit
-            try:
-                fresh = fit.fit_pose(self.skeleton, self.camera, uv, neighbours=neighbours,
-                                     neighbour_times=times, alternatives=True, pinned=pinned)
-            except HumocapError:                  # the default start cannot take these targets: keep the fit
-                return result
-            if fresh.rms_px < result.rms_px:
-                result = fresh
-        return result
+        return fit.release_fit(self.skeleton, self.camera, uv, init=init, neighbours=neighbours,
+                               neighbour_times=times, pinned=pinned)
 
     # ------------------------------------------------------------------ recording
     def _set_marks(self, targets: dict[str, Target], branches: dict[str, str], group: tuple,

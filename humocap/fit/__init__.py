@@ -5,7 +5,8 @@ widget code).  The pieces:
 
 * :func:`fit_pose` / :class:`PoseFit` (:mod:`humocap.fit.solve`): robust, bounded
   Levenberg–Marquardt over root translation, root rotation and joint rotations;
-  :class:`DragFit`, the same fit kept between the pointer moves of one drag.
+  :class:`DragFit`, the same fit kept between the pointer moves of one drag;
+  :func:`release_fit`, the fit of a drag's release.
 * :func:`depth_alternatives`, :func:`flip`, :func:`branch` (:mod:`humocap.fit.depth`):
   the mirror solutions of limbs that project to the same pixels, ranked.
 * :data:`ANATOMICAL_LIMITS_DEG`, :func:`anatomical_limits` (:mod:`humocap.fit.limits`):
@@ -18,7 +19,7 @@ Conventions: pixels as :mod:`humocap.camera`; skeleton and poses as
 
 from .depth import DepthAlternative, branch, depth_alternatives, flip, inbetween
 from .limits import ANATOMICAL_LIMITS_DEG, LIMIT_SOURCES, anatomical_limits
-from .solve import DragFit, PoseFit, fit_pose
+from .solve import DragFit, PoseFit, fit_pose, release_fit
 
-__all__ = ["fit_pose", "PoseFit", "DragFit", "depth_alternatives", "DepthAlternative", "flip", "branch",
+__all__ = ["fit_pose", "release_fit", "PoseFit", "DragFit", "depth_alternatives", "DepthAlternative", "flip", "branch",
            "inbetween", "ANATOMICAL_LIMITS_DEG", "LIMIT_SOURCES", "anatomical_limits"]
