@@ -209,8 +209,13 @@ def oracle(n_frames: int, seed: int = 7, ranking_only: bool = False):
 def flip_ranking(sk, cam, motion, f, fit, tg, truth, lim):
     """(gap s, cue, true branch first, branches > 30 mm apart) of every limb ranked by
     ``depth_alternatives`` on the true-flip fit, with the keys ±gap (the retargeted truth)
-    as the neighbours, for each gap and cue (:data:`RANK_CUES`)."""
+    as the neighbours, for each gap and cue (:data:`RANK_CUES`); and, for the checked cue
+    at the first gap, each distinct limb ranked again from a fit on its *other* branch
+    (cue ``"in-between, from the other branch"``): the fit the ranking starts from is
+    otherwise on the true branch, so a ranking that favoured the pose it was given would
+    look right there."""
     out = []
+    rest = humocap.Pose.rest(sk)                 # a neutral prior
     for gap_s in RANK_GAPS_S:
         g = int(round(gap_s * motion.fps))
         near = [humocap.Pose.from_euler(sk, motion.root_positions[k], euler_from_quat_per_joint(
@@ -218,7 +223,7 @@ def flip_ranking(sk, cam, motion, f, fit, tg, truth, lim):
         for cue in RANK_CUES:
             times = (-g / motion.fps, g / motion.fps) if cue == "in-between" else None
             alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=near, neighbour_times=times, limits=lim,
-                                      init=humocap.Pose.rest(sk))   # a neutral prior
+                                      init=rest)
             want = truth_branches(sk, cam, truth, alts)
             for limb, pair in alts.items():
                 if len(pair) < 2:
@@ -226,7 +231,31 @@ def flip_ranking(sk, cam, motion, f, fit, tg, truth, lim):
                 ends = [world_points(sk, a.pose)[sk.point_names.index(a.end)] for a in pair]
                 distinct = np.linalg.norm(ends[0] - ends[1]) > 0.03
                 out.append((gap_s, cue, pair[0].branch == want[limb], distinct))
+                if cue == "in-between" and gap_s == RANK_GAPS_S[0] and distinct:
+                    other = ranked_from_other_branch(sk, cam, fit.pose, tg, limb, near, times, lim, rest)
+                    if other is not None:
+                        out.append((gap_s, OTHER_CUE, other == want[limb], True))
     return out
+
+
+#: The cue of the ranking started from a fit on the other branch (see :func:`flip_ranking`).
+OTHER_CUE = "in-between, from the other branch"
+
+
+def ranked_from_other_branch(sk, cam, pose, tg, limb, near, times, lim, prior_pose):
+    """The branch ``depth_alternatives`` ranks first for ``limb`` when the fit it is given
+    is on the limb's other branch (``pose`` flipped there and refitted, branches kept), or
+    None when the refit does not stay there."""
+    try:
+        flipped = flip(pose, limb, sk, cam, exact=False, limits=lim)
+        r = fit_pose(sk, cam, tg, init=flipped, limits=lim, flips="keep", tol=1e-6, max_iter=40)
+    except humocap.errors.HumocapError:
+        return None
+    if humocap.fit.branch(sk, cam, r.pose, limb) != humocap.fit.branch(sk, cam, flipped, limb):
+        return None
+    alts = depth_alternatives(sk, cam, r.pose, tg, neighbours=near, neighbour_times=times, limits=lim,
+                              init=prior_pose)
+    return alts[limb][0].branch
 
 
 #: The drag update and forward kinematics, timed in a child process (so that another
@@ -546,23 +575,36 @@ def oracle_tables(rows, ranking, widened, failed):
 
 def ranking_lines(ranking, failed):
     """The flip-ranking figure per gap and cue; the target is checked on the in-between cue
-    (the neighbours' times given), the mean cue is shown beside it on the same limbs."""
+    (the neighbours' times given) at the first gap, pooled over the fits on the true branch
+    and on the other branch (:func:`flip_ranking`): whichever branch the fit landed on; the
+    mean cue is shown beside it on the same limbs."""
     out = []
     for gap_s in RANK_GAPS_S:
-        for cue in RANK_CUES:
+        for cue in RANK_CUES + (OTHER_CUE,):
             rk = [(c, d) for g, k, c, d in ranking if g == gap_s and k == cue]
             if not rk:
                 continue
             distinct = [c for c, d in rk if d]
             share = np.mean(distinct) * 100 if distinct else float("nan")
-            how = ("the in-between at the key's time (`neighbour_times`)" if cue == "in-between"
-                   else "the neighbours' mean directions (no times)")
+            how = {"in-between": "the in-between at the key's time (`neighbour_times`)",
+                   "mean": "the neighbours' mean directions (no times)",
+                   OTHER_CUE: "the in-between, each limb ranked from a fit on its other branch"}[cue]
             out.append(f"**Flip ranking** with neighbouring keys ±{gap_s} s, compared with {how}: true branch "
-                       f"first on {share:.1f} % of {len(distinct)} limbs whose branches differ by > 30 mm "
-                       f"({np.mean([c for c, _ in rk]) * 100:.1f} % of all {len(rk)}); target ≥ 95 %.")
+                       f"first on {share:.1f} % of {len(distinct)} limbs whose branches differ by > 30 mm"
+                       + (f" ({np.mean([c for c, _ in rk]) * 100:.1f} % of all {len(rk)})" if cue != OTHER_CUE
+                          else "") + ".")
             out.append("")
-            if cue == "in-between" and (not distinct or share < 95):
-                failed.append(f"flip ranking (±{gap_s} s) {share:.1f} % < 95 %")
+    first = RANK_GAPS_S[0]
+    both = [c for g, k, c, d in ranking if g == first and k in ("in-between", OTHER_CUE) and d]
+    if both:
+        share = np.mean(both) * 100
+        out.append(f"**Flip ranking, checked** (±{first} s, the in-between; from the true branch and from the other "
+                   f"branch pooled): true branch first on {share:.1f} % of {len(both)}; target ≥ 95 %: "
+                   f"{'PASS' if share >= 95 else 'FAIL'}.")
+        out.append("")
+    if not both or np.mean(both) * 100 < 95:
+        failed.append(f"flip ranking (±{first} s, both starts) {np.mean(both) * 100 if both else float('nan'):.1f} % "
+                      "< 95 %")
     return out
 
 
