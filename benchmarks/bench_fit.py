@@ -19,6 +19,11 @@ kept inside the limits), the root turned 20° about a random axis and moved 0.1 
   a limb counts when its two branches put its end more than 30 mm apart.  Two cues on the
   same limbs: the neighbours' times given (``neighbour_times``: compared with the in-between
   at the key's time; the target is checked on this one) and not (their mean directions).
+  The true-flip fit is on the true branch of nearly every limb, so a ranking that favoured
+  the branch it is given would look right; so each counted limb is also ranked from a fit
+  on its *other* branch (flipped, refitted with the branches kept), and the target is
+  checked on both starts pooled (the issue: "picks the true branch", whichever branch the
+  fit landed on).
 
 Limits: the anatomical table (``humocap.fit.limits``), widened per frame to admit the
 retargeted truth where it lies beyond it (the retarget's wrist and ankle twists often
