@@ -150,6 +150,11 @@ def metrics(sk, fit, truth_pts, targets_uv, idx):
     return fit.rms_px, mpjpe, pa_mpjpe(x, y) * 1000
 
 
+#: The issue's key spacing (its scripted operator: "keys every 18 frames"): the neighbouring
+#: keys of the ranking's third row are this many frames either side, at every clip's rate
+#: (0.6 s at 30 fps, 0.15 s at 120 fps); reported beside the ±0.6 s figure that is checked.
+KEY_EVERY = 18
+RANK_GAP_KEYS = f"{KEY_EVERY} frames"
 #: the ranking's cues: the neighbours' mean bone directions, and the in-between at the key's time
 RANK_CUES = ("mean", "in-between")
 
@@ -221,11 +226,11 @@ def flip_ranking(sk, cam, motion, f, fit, tg, truth, lim):
     look right there."""
     out = []
     rest = humocap.Pose.rest(sk)                 # a neutral prior
-    for gap_s in RANK_GAPS_S:
-        g = int(round(gap_s * motion.fps))
+    gaps = [(gap_s, int(round(gap_s * motion.fps))) for gap_s in RANK_GAPS_S] + [(RANK_GAP_KEYS, KEY_EVERY)]
+    for gap_s, g in gaps:
         near = [humocap.Pose.from_euler(sk, motion.root_positions[k], euler_from_quat_per_joint(
             motion.rotations[k], sk.euler_orders)) for k in (f - g, f + g)]
-        for cue in RANK_CUES:
+        for cue in (RANK_CUES if gap_s != RANK_GAP_KEYS else ("in-between",)):
             times = (-g / motion.fps, g / motion.fps) if cue == "in-between" else None
             alts = depth_alternatives(sk, cam, fit.pose, tg, neighbours=near, neighbour_times=times, limits=lim,
                                       init=rest)
@@ -584,7 +589,7 @@ def ranking_lines(ranking, failed):
     and on the other branch (:func:`flip_ranking`): whichever branch the fit landed on; the
     mean cue is shown beside it on the same limbs."""
     out = []
-    for gap_s in RANK_GAPS_S:
+    for gap_s in RANK_GAPS_S + (RANK_GAP_KEYS,):
         for cue in RANK_CUES + (OTHER_CUE,):
             rk = [(c, d) for g, k, c, d in ranking if g == gap_s and k == cue]
             if not rk:
@@ -594,7 +599,8 @@ def ranking_lines(ranking, failed):
             how = {"in-between": "the in-between at the key's time (`neighbour_times`)",
                    "mean": "the neighbours' mean directions (no times)",
                    OTHER_CUE: "the in-between, each limb ranked from a fit on its other branch"}[cue]
-            out.append(f"**Flip ranking** with neighbouring keys ±{gap_s} s, compared with {how}: true branch "
+            spacing = f"±{gap_s}" if isinstance(gap_s, str) else f"±{gap_s} s"
+            out.append(f"**Flip ranking** with neighbouring keys {spacing}, compared with {how}: true branch "
                        f"first on {share:.1f} % of {len(distinct)} limbs whose branches differ by > 30 mm"
                        + (f" ({np.mean([c for c, _ in rk]) * 100:.1f} % of all {len(rk)})" if cue != OTHER_CUE
                           else "") + ".")
