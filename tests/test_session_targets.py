@@ -97,7 +97,7 @@ def test_each_drag_starts_from_the_pose_before_it(scene, monkeypatch):
     s = new_session(scene)
     start = s.pose
     seen, solvers = [], []
-    real, real_drag = fit.fit_pose, fit.DragFit
+    real, real_drag = fit.release_fit, fit.DragFit          # the release's fit (fit_pose inside it)
 
     def spy(*args, **kwargs):
         result = real(*args, **kwargs)
@@ -115,7 +115,7 @@ def test_each_drag_starts_from_the_pose_before_it(scene, monkeypatch):
             seen.append(("move", point, result.pose))
             return result
 
-    monkeypatch.setattr(fit, "fit_pose", spy)
+    monkeypatch.setattr(fit, "release_fit", spy)
     monkeypatch.setattr(fit, "DragFit", SpyDrag)
     drag_to(s, "r_knee", true_uv["r_knee"], steps=2)
     # the moves: one solver for the drag, held towards the pose before it, loose tolerance
