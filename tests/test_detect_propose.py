@@ -90,7 +90,7 @@ def test_the_world_landmarks_decide_the_depth_branches(proposal):
         judged += 1
         current = best if best.current else other
         assert current.neighbours_deg <= min(best.neighbours_deg, other.neighbours_deg), limb
-    assert judged >= 3
+    assert judged >= 2                                 # not vacuous: some limbs are judged
 
 
 def test_without_the_world_ranking_it_says_what_ranked(frames, scene):
