@@ -76,16 +76,26 @@ else
   quiet_pip install -q --no-deps -e .
 fi
 .venv/bin/python -m pip freeze --exclude-editable > .venv/installed.txt 2>/dev/null
-if ((latest == 0)); then
-  # the venv must hold what the lock says: a leftover of an older --latest run is reported
-  .venv/bin/python - "$lock" <<'EOF'
+if [[ -f $lock ]]; then
+  # from the lock: the venv must hold what it says (a leftover of an older --latest run is
+  # reported); with --latest: which versions differ from the tested ones, or that none do
+  .venv/bin/python - "$lock" "$latest" <<'EOF'
 import re, sys
 def pins(path):   # names compared as PEP 503 says: case, "-", "_" and "." alike (backports.strenum)
     return {re.sub(r"[-_.]+", "-", m[1]).lower(): m[2]
             for m in re.finditer(r"^([A-Za-z0-9._-]+)==(\S+)", open(path).read(), re.M)}
-want, have = pins(sys.argv[1]), pins(".venv/installed.txt")
-wrong = [f"{n} {have.get(n)} (lock: {v})" for n, v in want.items() if have.get(n) != v]
+lock, latest = sys.argv[1:3]
+want, have = pins(lock), pins(".venv/installed.txt")
+wrong = [f"{n} {have.get(n, 'not installed')} (lock: {v})" for n, v in sorted(want.items()) if have.get(n) != v]
 extra = sorted(set(have) - set(want) - {"pip", "setuptools", "wheel"})
+if latest == "1":
+    if wrong or extra:
+        print(f"setup: --latest: {len(wrong) + len(extra)} versions differ from {lock} (untested): "
+              + ", ".join(wrong + [f"{n} {have[n]} (not in the lock)" for n in extra]))
+        print("setup: --latest: run the tests on them; scripts/update-lock.sh moves the lock on purpose")
+    else:
+        print(f"setup: --latest installed exactly what {lock} pins: the lock is up to date")
+    sys.exit(0)
 if wrong:
     sys.exit("setup: .venv does not match the lock: " + ", ".join(wrong))
 if extra:
