@@ -32,6 +32,13 @@ the :attr:`~FrameCanvas.bones` until an image answering that move comes.  The JP
 binary buffer (not base64).  ``window.__hcTrace = []`` in the page collects the canvas's
 events with their epoch ms, for profiling.
 
+Showing an image: while a handle is dragged in the page, each new ``value`` (the editor's
+drafts) is decoded by WebCodecs' ``ImageDecoder`` (off the main thread, no blob URL, no
+``<img>`` load) and drawn on a ``<canvas>`` layer over the ``<img>``; an image older than one
+already shown is dropped.  Any other image (and every image where ``ImageDecoder`` is
+missing) goes to the ``<img>`` as a blob URL, and the layer is hidden once it has loaded.
+The layer's ``data-shown`` is the number of the last image drawn on it, for tests.
+
 A closed canvas (:meth:`FrameCanvas.close_view`) greys out, shows why, and ignores input.
 """
 
@@ -127,6 +134,13 @@ function render({ model, el }) {
   const img = html('img', 'widget-image hc-image', stage);
   img.draggable = false;
   img.alt = 'video frame with the model';
+  // while a handle is dragged the images (the drafts) are decoded off the main thread and
+  // drawn here, over the <img>, which keeps the last full image (hidden once a newer loads)
+  const layer = html('canvas', 'hc-draft', stage);
+  const layerCtx = layer.getContext('2d', { alpha: false });
+  img.addEventListener('load', () => {
+    if (img.src === url && shownN <= imgN) layer.style.visibility = 'hidden';
+  });
   const over = svg('svg', { class: 'hc-svg', preserveAspectRatio: 'none' }, stage);
   const gFigure = svg('g', { class: 'hc-figure' }, over);
   const gLines = svg('g', { class: 'hc-lines' }, over);
@@ -164,6 +178,8 @@ function render({ model, el }) {
   depth.appendChild(svg('title', {})).textContent = 'seen from above: the camera is below, depth goes up';
 
   let W = 1, H = 1, url = null, oldUrl = null;
+  let imageN = 0, imgN = 0, shownN = 0;   // images received; the last sent to the <img>, drawn on the layer
+  let lastValue = null;
   const views = new Map();               // point name -> its SVG elements
   let points = [], heldSeq = -1, held = null;
   let live = null;                       // {seq, uv}: a drag move's fitted pose, before its image
@@ -186,12 +202,42 @@ function render({ model, el }) {
   }
   function showImage() {
     const value = model.get('value');
-    if (!value || !value.byteLength) return;
+    if (!value || !value.byteLength || value === lastValue) return;
+    lastValue = value;
+    const n = ++imageN;
+    if (drag && typeof ImageDecoder === 'function') showDraft(value, n);
+    else toImg(value, n);
+  }
+  function toImg(value, n) {
     const next = URL.createObjectURL(new Blob([value], { type: 'image/jpeg' }));
     if (oldUrl) URL.revokeObjectURL(oldUrl);   // two back: the one shown now stays valid
-    oldUrl = url; url = next;
+    oldUrl = url; url = next; imgN = n;
     img.src = next;
-    trace('value', { src: next, bytes: value.byteLength });
+    trace('value', { src: next, bytes: value.byteLength, n });
+  }
+  // A drag's image: decoded by WebCodecs (no blob URL, no <img> load), drawn on the layer if
+  // nothing newer came meanwhile (stale frames are dropped), on screen at the next frame.
+  async function showDraft(value, n) {
+    trace('value', { bytes: value.byteLength, n, draft: true });
+    let frame = null;
+    try {
+      const decoder = new ImageDecoder({ data: value, type: 'image/jpeg' });
+      try { frame = (await decoder.decode()).image; } finally { decoder.close(); }
+    } catch (err) {
+      trace('draft_error', { n, error: String(err) });
+    }
+    if (frame) trace('decoded', { n });
+    if (n < shownN || n < imgN) { if (frame) frame.close(); return; }   // a newer one is shown
+    if (!frame) { toImg(value, n); return; }
+    const w = frame.displayWidth, h = frame.displayHeight;
+    if (layer.width !== w || layer.height !== h) { layer.width = w; layer.height = h; }
+    layerCtx.drawImage(frame, 0, 0);
+    frame.close();
+    shownN = n;
+    layer.style.visibility = 'visible';
+    layer.dataset.shown = n;                 // for tests: the last image drawn on the layer
+    trace('drawn', { n });
+    requestAnimationFrame(() => trace('shown', { n }));
   }
   function shownAt(p, i) {
     if (drag && drag.name === p.name) return [drag.u, drag.v];
@@ -404,6 +450,7 @@ function render({ model, el }) {
     draw();
   }
   function takePoints() {
+    showImage();                             // an image in the same message first: its decode starts
     const h = model.get('handles') || {};
     points = h.points || [];
     heldSeq = h.seq === undefined ? -1 : h.seq;
@@ -452,6 +499,7 @@ _CSS = """
 .hc-root:focus-visible .hc-stage, .hc-root:focus .hc-stage { box-shadow: 0 0 0 2px #2d7be5; }
 .hc-stage { position: relative; width: 100%; line-height: 0; user-select: none; touch-action: none; }
 .hc-image { display: block; width: 100%; height: 100%; margin: 0; padding: 0; border: 0; }
+.hc-draft { position: absolute; left: 0; top: 0; width: 100%; height: 100%; pointer-events: none; visibility: hidden; }
 .hc-svg { position: absolute; left: 0; top: 0; width: 100%; height: 100%; overflow: visible; cursor: crosshair; }
 .hc-handle { cursor: grab; }
 .hc-dot { fill-opacity: 0.35; stroke-width: 2px; vector-effect: non-scaling-stroke; }

@@ -574,11 +574,12 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
             self._render_error = exc
             return
         self._render_error = None
-        self.image.value = data
-        try:                                     # the handles where this image has the joints
-            self._handles.show(pose, camera, seq)
-        except HumocapError as exc:
-            self._render_error = exc
+        with self.image.hold_sync():             # one message: the image, its handles, the top view
+            self.image.value = data
+            try:                                 # the handles where this image has the joints
+                self._handles.show(pose, camera, seq)
+            except HumocapError as exc:
+                self._render_error = exc
         self._follow_in_3d(pose)
         self._renders += 1
         if self._status_version != self.session.version:   # off the hot path: after the image

@@ -178,8 +178,10 @@ _DEPTH_JS = """() => Array.from(document.querySelectorAll('.hc-depth line.hc-dbo
 
 
 #: The stages of one handle move, in order: (label, from event, to event), events as
-#: :func:`move_breakdown` names them (``page:`` the canvas's trace, ``kernel:`` the
-#: notebook's profile, epoch ms both, one clock: the same machine).
+#: :func:`move_breakdown` names them (``page:`` the canvas's trace and the page's websocket
+#: log, ``kernel:`` the notebook's profile, epoch ms all, one clock: the same machine).  A
+#: move's image ends either on the canvas's draft layer (decoded, drawn, the next animation
+#: frame) or, where the page cannot decode it there, in the ``<img>`` (its ``load``).
 STAGES = (
     ("page: pointermove → comm message sent", "move", "send"),
     ("page → kernel: message in the kernel's handler", "send", "recv"),
@@ -187,24 +189,34 @@ STAGES = (
     ("kernel: fit done → render job starts (the render thread's queue)", "fit_end", "render_start"),
     ("kernel: video frame + FK + mesh render + read back + blend", "render_start", "composed"),
     ("kernel: JPEG encode", "composed", "jpeg"),
-    ("kernel: JPEG → `image.value` sent", "jpeg", "value_sent"),
-    ("kernel → page: image bytes in the canvas (`change:value`)", "value_sent", "value"),
-    ("page: blob → `<img>` `load`", "value", "load"),
+    ("kernel: JPEG → its message to ZMQ (with the handles and the top view; the IOPub thread)", "jpeg", "zmq"),
+    ("ZMQ → page: the message's websocket frame in the page (JupyterLab's server, the browser)", "zmq", "ws"),
+    ("page: websocket frame → the canvas's `change:value` (JupyterLab, ipywidgets)", "ws", "value"),
+    ("page: decoded (WebCodecs `ImageDecoder`, off the main thread)", "value", "decoded"),
+    ("page: drawn on the canvas's draft layer", "decoded", "drawn"),
+    ("page: drawn → the next animation frame (the frame that shows it)", "drawn", "shown"),
+    ("page: blob → `<img>` `load` (an image not drawn on the layer)", "value", "load"),
 )
 
 
-def move_breakdown(moves_page: list[dict], kernel: list[dict], loads: list[dict]) -> list[dict]:
+def move_breakdown(moves_page: list[dict], kernel: list[dict], loads: list[dict], ws: list[dict]) -> list[dict]:
     """Per pointer move of a drag: the time stamp of each stage's events (epoch ms).
 
     ``moves_page`` is the canvas's ``window.__hcTrace``, ``kernel`` the notebook's
-    ``PROFILE``, ``loads`` the harness's image loads (epoch ms).  A move is followed to the
-    first image that loads after it (what the test's latency measures); the kernel's
-    events of that move are matched by the drag message's ``seq``, and the image by its
-    blob address.  Moves whose chain cannot be followed (coalesced away) are left out.
+    ``PROFILE``, ``loads`` the harness's image loads, ``ws`` the page's websocket log (epoch
+    ms all).  A move is followed to the first image on screen after it (what the test's
+    latency measures): the next animation frame after a draw on the draft layer, or an
+    ``<img>`` ``load``; the kernel's events of that move are matched by the drag message's
+    ``seq``, the image's page events by its number (``n``) or blob address, its message by
+    its size.  Moves whose chain cannot be followed (coalesced away) are left out.
     """
     out = []
     sends = [e for e in moves_page if e["ev"] == "send"]
     values = [e for e in moves_page if e["ev"] == "value"]
+    ends = sorted([(e["t"], "shown", e) for e in moves_page if e["ev"] == "shown"]
+                  + [(e["t"], "load", e) for e in loads], key=lambda x: x[0])
+    canvas_comm = next((w.get("comm") for w in ws if w.get("kind") == "figure"), None)
+    frames = [w for w in ws if w.get("comm") == canvas_comm and w.get("method") == "update" and not w.get("out")]
 
     def first(events, ev, after, **match):
         return next((e for e in events if e["ev"] == ev and e["t"] >= after
@@ -212,10 +224,14 @@ def move_breakdown(moves_page: list[dict], kernel: list[dict], loads: list[dict]
 
     for m in (e for e in moves_page if e["ev"] == "move"):
         send = next((e for e in sends if e["t"] >= m["t"]), None)
-        load = next((e for e in loads if e["t"] >= m["t"]), None)
-        if send is None or load is None or send["final"]:
+        end = next((x for x in ends if x[0] >= m["t"]), None)
+        if send is None or end is None or send["final"]:
             continue
-        value = next((e for e in values if e["src"] == load["src"]), None)
+        t_end, kind, end_ev = end
+        if kind == "shown":
+            value = next((e for e in values if e.get("n") == end_ev["n"]), None)
+        else:
+            value = next((e for e in values if e.get("src") == end_ev["src"]), None)
         recv = first(kernel, "recv", send["t"] - 1000, seq=send["seq"])
         if value is None or recv is None:
             continue
@@ -225,18 +241,74 @@ def move_breakdown(moves_page: list[dict], kernel: list[dict], loads: list[dict]
         if None in (fit_start, fit_end, start):
             continue
         composed, jpeg = first(kernel, "composed", start["t"]), first(kernel, "jpeg", start["t"])
-        sent = sorted((e for e in kernel if e["ev"] == "value_sent" and e["bytes"] == value["bytes"]),
-                      key=lambda e: abs(e["t"] - value["t"]))
-        if composed is None or jpeg is None or not sent:
+        if composed is None or jpeg is None:
             continue
+        zmq = next((e for e in kernel if e["ev"] == "zmq_sent" and e["t"] >= jpeg["t"]
+                    and e["bytes"] >= value["bytes"]), None)
+        frame = next((w for w in reversed(frames) if w["t"] <= value["t"] and w["bytes"] >= value["bytes"]), None)
+        if zmq is None or frame is None:
+            continue
+        chain = {"move": m["t"], "send": send["t"], "recv": recv["t"], "fit_start": fit_start["t"],
+                 "fit_end": fit_end["t"], "render_start": start["t"], "composed": composed["t"],
+                 "jpeg": jpeg["t"], "zmq": zmq["t"], "ws": frame["t"], "value": value["t"], "end": t_end,
+                 "kind": kind, "jpeg_bytes": value["bytes"], "message_bytes": frame["bytes"]}
+        if kind == "shown":
+            for ev in ("decoded", "drawn"):
+                e = first(moves_page, ev, value["t"], n=value["n"])
+                chain[ev] = e["t"] if e else None
+            chain["shown"] = t_end
+            if chain["decoded"] is None or chain["drawn"] is None:
+                continue
+        else:
+            chain["load"] = t_end
         figure = first(moves_page, "figure_frame", send["t"], seq=send["seq"])
         drawn = first(moves_page, "figure", send["t"], seq=send["seq"])
-        out.append({"figure": figure["t"] if figure else None, "drawn": drawn["t"] if drawn else None,
-                    "move": m["t"], "send": send["t"], "recv": recv["t"], "fit_start": fit_start["t"],
-                    "fit_end": fit_end["t"], "render_start": start["t"], "composed": composed["t"],
-                    "jpeg": jpeg["t"], "value_sent": sent[0]["t"], "value": value["t"], "load": load["t"],
-                    "jpeg_bytes": value["bytes"]})
+        chain.update(figure=figure["t"] if figure else None, figure_drawn=drawn["t"] if drawn else None)
+        out.append(chain)
     return out
+
+
+#: Installed before JupyterLab's scripts: every websocket message the page receives, with its
+#: epoch ms (when the page's main thread got it), size, and (v1 kernel protocol) its
+#: ``msg_type`` and comm method / custom message type: where the kernel → page time goes.
+_WS_JS = r"""(() => {
+  if (window.__hcWs) return;
+  const log = window.__hcWs = [];
+  const Orig = window.WebSocket, dec = new TextDecoder();
+  const part = (buf, offsets, i) => {
+    try { return JSON.parse(dec.decode(new Uint8Array(buf, offsets[i], offsets[i + 1] - offsets[i]))); }
+    catch (e) { return null; }
+  };
+  function describe(data) {
+    if (!(data instanceof ArrayBuffer) || data.byteLength < 16) return {};
+    const dv = new DataView(data), n = Number(dv.getBigUint64(0, true));
+    if (n < 6 || n > 64) return {};
+    const offsets = []; for (let i = 1; i <= n; i++) offsets.push(Number(dv.getBigUint64(8 * i, true)));
+    offsets.push(data.byteLength);
+    const header = part(data, offsets, 1), content = part(data, offsets, 4);
+    const d = content && content.data;
+    return {msg_type: header && header.msg_type, method: d && d.method, comm: content && content.comm_id,
+            kind: d && d.content && d.content.type, keys: d && d.state ? Object.keys(d.state).join(',') : undefined};
+  }
+  window.WebSocket = function (...args) {
+    const ws = new Orig(...args);
+    ws.addEventListener('message', (e) => {
+      const t = performance.timeOrigin + performance.now();
+      const bytes = e.data.byteLength !== undefined ? e.data.byteLength : String(e.data).length;
+      log.push(Object.assign({t, bytes}, describe(e.data)));
+      if (log.length > 20000) log.splice(0, 10000);
+    });
+    const send = ws.send.bind(ws);
+    ws.send = (data) => {
+      const bytes = data.byteLength !== undefined ? data.byteLength : String(data).length;
+      log.push(Object.assign({t: performance.timeOrigin + performance.now(), bytes, out: true}, describe(data)));
+      return send(data);
+    };
+    return ws;
+  };
+  window.WebSocket.prototype = Orig.prototype;
+  Object.assign(window.WebSocket, {CONNECTING: 0, OPEN: 1, CLOSING: 2, CLOSED: 3});
+})();"""
 
 
 def handles(page) -> dict:
@@ -259,10 +331,42 @@ def last_move(page) -> float:
     return page.evaluate("() => window.__hcMoves[window.__hcMoves.length - 1]")
 
 
-def drag(page, stage, name, drop_display, latencies, grabs_missed):
+#: Until the first image on screen after the pointer move at ``moveAt`` (``performance.now()``):
+#: drawn on the canvas's draft layer (a drag's image, decoded there) and the next animation
+#: frame begun (the frame that shows it), or, for an image the layer did not take, the
+#: ``<img>``'s ``load`` (and the harness's decode and hash of it, as ``wait_image_change``).
+_WAIT_SHOWN_JS = """async ([moveAt, prevSrc, timeoutMs]) => {
+  const h = window.__humocap, t0 = performance.now(), origin = performance.timeOrigin;
+  const img = document.querySelector('.hc-stage img.hc-image');
+  const sleep = ms => new Promise(r => setTimeout(r, ms));
+  for (;;) {
+    const shown = (window.__hcTrace || []).find(e => e.ev === 'shown' && e.t - origin >= moveAt);
+    if (shown) return {kind: 'layer', ms: shown.t - origin - moveAt, n: shown.n};
+    if (img && img.src && img.src !== prevSrc) {
+      const rec = h.loads.find(r => r.src === img.src);
+      if (rec && rec.t_load >= moveAt && rec.t_decoded !== null && rec.sha256 !== null)
+        return {kind: 'img', ms: rec.t_load - moveAt, src: rec.src};
+    }
+    if (performance.now() - t0 > timeoutMs) return {timeout: true};
+    await sleep(2);
+  }
+}"""
+
+
+def wait_shown(page, img, previous_src, moved_at, timeout=WAIT_S) -> dict:
+    """``{"kind": "layer" | "img", "ms": pointer move → on screen}`` for the move at ``moved_at``."""
+    res = page.evaluate(_WAIT_SHOWN_JS, [moved_at, previous_src, timeout * 1000])
+    if res.get("timeout"):
+        raise HarnessError(f"no new image on screen within {timeout:.0f} s of the pointer move\n"
+                           f"{page.humocap_log.summary()}")
+    return res
+
+
+def drag(page, stage, name, drop_display, latencies, grabs_missed, shown_kinds):
     """Press ``name``'s handle, move it in STEPS pointer moves so that its centre ends on
-    ``drop_display`` (display pixels), each move waiting for a new image and timed (pointer
-    move → that image's ``load``, both in the page); release.  A press that grabbed another
+    ``drop_display`` (display pixels), each move waiting for a new image on screen and timed
+    (pointer move → the next animation frame after that image is drawn on the canvas's draft
+    layer, or its ``<img>`` ``load``; both in the page); release.  A press that grabbed another
     handle (the handles moved between finding the point and pressing it) is let go and
     tried again, and noted in ``grabs_missed``."""
     for _ in range(3):
@@ -290,9 +394,9 @@ def drag(page, stage, name, drop_display, latencies, grabs_missed):
         # along the line, bowed 8 CSS px upwards: every move moves the handle (and the image
         # changes) even when it is already near its drop point
         page.mouse.move(*(start + (end - start) * k / STEPS + np.array([0.0, -8.0]) * math.sin(math.pi * k / STEPS)))
-        t = last_move(page)
-        change = wait_image_change(page, img, previous, timeout=WAIT_S, pressed_at=t)
-        latencies.append(change.load_ms)
+        res = wait_shown(page, img, previous, last_move(page))
+        latencies.append(res["ms"])
+        shown_kinds.append(res["kind"])
     page.mouse.up()
     wait_answered(page)
     return end - offset                     # where the handle's centre was dropped (CSS)
@@ -337,9 +441,14 @@ RESULTS = Path(os.environ.get("HUMOCAP_BROWSER_RESULTS", Path(__file__).resolve(
 SECTION = "## Browser: handle drag → composited image (commsOverSubshells: {comms})"
 
 
+def _row(label: str, d: list[float]) -> str:
+    return f"| {label} | {len(d)} | {statistics.median(d):.1f} | {percentile(d, 90):.1f} |"
+
+
 def record_latency(page, comms: str, latencies: list[float], load_before, load_after, chains: list[dict],
-                   handle_bytes: list[int]) -> None:
+                   handle_bytes: list[int], shown_kinds: list[str]) -> None:
     browser = page.context.browser
+    on_layer = shown_kinds.count("layer")
     body = [
         (f"Run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `pytest tests/browser/test_handles_browser.py` "
          "(every run of the test, CI's included, rewrites this section)."),
@@ -350,42 +459,45 @@ def record_latency(page, comms: str, latencies: list[float], load_before, load_a
         "",
         (f"Workload: `PoseEditor` on frame {FRAME} of the street clip (1280×720, shown at 960 px), mesh view; "
          f"{len(JOINTS)} joint handles dragged by the mouse onto the MediaPipe landmarks, a few pointer moves "
-         "each; each time is from a `pointermove` to the `load` of the next composited image, in the page "
-         "(the fit, the render, the JPEG and JupyterLab's round trip)."),
+         "each, each move waiting for its image (the fit, the render, the JPEG and JupyterLab's round trip). "
+         "Each time is in the page (`performance.now()`), from the `pointermove` to the new composited image "
+         "on screen: during a drag the canvas decodes the image (WebCodecs) and draws it on its draft layer, "
+         "and the time ends at the next animation frame after that draw (the frame that shows it); an image "
+         "the layer does not take goes to the `<img>`, and the time ends at its `load`. "
+         f"Here {on_layer} of the {len(shown_kinds)} moves ended on the layer, {len(shown_kinds) - on_layer} "
+         "at an `<img>` `load`."),
         "",
-        "| pointer move → composited image | n | median ms | p90 ms | min ms | max ms | target |",
+        "| pointer move → composited image on screen | n | median ms | p90 ms | min ms | max ms | target |",
         "|---|---:|---:|---:|---:|---:|---|",
         (f"| handle drag | {len(latencies)} | {statistics.median(latencies):.1f} | {percentile(latencies, 90):.1f} | "
          f"{min(latencies):.1f} | {max(latencies):.1f} | ≤ {LATENCY_TARGET_MS:.0f} ms median: "
          f"{'PASS' if statistics.median(latencies) <= LATENCY_TARGET_MS else 'FAIL'} |"),
     ]
     body += ["", (f"Where the time goes ({len(chains)} of the {len(latencies)} moves followed through the page's "
-                  "and the kernel's time stamps, one clock; median ms of each stage; the stages run one after "
-                  "the other, so their medians add up to about the whole):"), "",
-             "| stage | median ms | p90 ms |", "|---|---:|---:|"]
+                  "and the kernel's time stamps, one clock; median ms of each stage over the moves that have it; "
+                  "the stages run one after the other, so their medians add up to about the whole):"), "",
+             "| stage | n | median ms | p90 ms |", "|---|---:|---:|---:|"]
     for label, a, b in STAGES:
-        d = [c[b] - c[a] for c in chains]
-        body.append(f"| {label} | {statistics.median(d):.1f} | {percentile(d, 90):.1f} |")
-    total = [c["load"] - c["move"] for c in chains]
-    figure = [c["figure"] - c["move"] for c in chains if c["figure"] is not None]
-    gaps = [c["load"] - c["move"] - sum(c[b] - c[a] for _, a, b in STAGES) for c in chains]
-    body.append(f"| **pointermove → `load`** (the moves followed) | {statistics.median(total):.1f} | "
-                f"{percentile(total, 90):.1f} |")
-    if figure:
-        fc = [c for c in chains if c["figure"] is not None and c["drawn"] is not None]
-        body += ["", (f"The browser's stick figure ({len(figure)} moves; the same moves, the same first stages up "
-                      "to the fit):"), "", "| stage | median ms | p90 ms |", "|---|---:|---:|"]
-        for label, d in (("kernel → page: the figure message, handles and bones drawn", [c["drawn"] - c["fit_end"]
-                                                                                            for c in fc]),
-                         ("page: drawn → the next animation frame", [c["figure"] - c["drawn"] for c in fc]),
-                         ("**pointermove → figure on screen** (the next animation frame after the draw)", figure)):
-            body.append(f"| {label} | {statistics.median(d):.1f} | {percentile(d, 90):.1f} |")
-    body += ["", (f"- unaccounted (between the stages: the kernel's handler before the fit, etc.): median "
-                  f"{statistics.median(gaps):.1f} ms."),
-             (f"- payload per move: the JPEG {statistics.median([c['jpeg_bytes'] for c in chains]) / 1024:.0f} KiB "
-              "(a binary buffer of the comm message), the handles "
-              f"{statistics.median(handle_bytes) / 1024:.1f} KiB of JSON."
-              if handle_bytes else "- payload: no handles message seen.")]
+        d = [c[b] - c[a] for c in chains if c.get(a) is not None and c.get(b) is not None]
+        if d:
+            body.append(_row(label, d))
+    total = [c["end"] - c["move"] for c in chains]
+    body.append(_row("**pointermove → on screen** (the moves followed)", total))
+    fc = [c for c in chains if c["figure"] is not None and c["figure_drawn"] is not None]
+    if fc:
+        body += ["", (f"The browser's stick figure ({len(fc)} moves; the same moves, the same first stages up "
+                      "to the fit):"), "", "| stage | n | median ms | p90 ms |", "|---|---:|---:|---:|"]
+        body += [_row("kernel → page: the figure message, handles and bones drawn",
+                      [c["figure_drawn"] - c["fit_end"] for c in fc]),
+                 _row("page: drawn → the next animation frame", [c["figure"] - c["figure_drawn"] for c in fc]),
+                 _row("**pointermove → figure on screen** (the next animation frame after the draw)",
+                      [c["figure"] - c["move"] for c in fc])]
+    if chains:
+        body += ["", (f"- payload per move: the JPEG {statistics.median([c['jpeg_bytes'] for c in chains]) / 1024:.0f} "
+                      "KiB, a binary buffer of one comm message of "
+                      f"{statistics.median([c['message_bytes'] for c in chains]) / 1024:.1f} KiB that also carries the "
+                      f"handles ({statistics.median(handle_bytes) / 1024:.1f} KiB of JSON) and the top view."
+                      if handle_bytes else "- payload: no handles message seen.")]
     write_results_section(RESULTS, SECTION.format(comms=comms), body)
 
 
@@ -395,6 +507,7 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
     keys_path = handles_lab.root_dir / KEYS_FILE
     assert not keys_path.exists()
 
+    page.add_init_script(_WS_JS)
     open_nb(page, handles_lab, NOTEBOOK.name)
     state = run_all_cells(page, timeout=180)
     assert state["stderr"] == [], state["stderr"]
@@ -424,8 +537,9 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
     load_before = os.getloadavg()
     dropped = {}
     grabs_missed: list[tuple[str, str | None]] = []
+    shown_kinds: list[str] = []
     for n, name in enumerate(JOINTS, start=1):
-        css = drag(page, stage, name, to_display(landmarks[name]), latencies, grabs_missed)
+        css = drag(page, stage, name, to_display(landmarks[name]), latencies, grabs_missed, shown_kinds)
         dropped[name] = to_video(stage.display(css))              # where it went, as the page drew it
         # the release's last update (the status line, after its image and handles): nothing
         # on the page moves any more when the next handle is looked for
@@ -445,10 +559,16 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
     kernel_events = json.loads((handles_lab.root_dir / "drag_profile.json").read_text())
     page_events = page.evaluate("() => window.__hcTrace")
     loads = page.evaluate("() => window.__humocap.loads.map(r => ({src: r.src, t: performance.timeOrigin + r.t_load}))")
-    chains = move_breakdown(page_events, kernel_events, loads)
+    ws = page.evaluate("() => window.__hcWs || []")
+    chains = move_breakdown(page_events, kernel_events, loads, ws)
+    if os.environ.get("HUMOCAP_DRAG_DUMP"):        # the raw time stamps, for a closer look
+        Path(f"{os.environ['HUMOCAP_DRAG_DUMP']}-{comms}.json").write_text(json.dumps(
+            {"page": page_events, "kernel": kernel_events, "loads": loads, "latencies": latencies,
+             "ws": ws, "load_before": load_before, "kinds": shown_kinds,
+             "load_after": load_after}))
     assert len(chains) >= len(latencies) // 2, f"only {len(chains)} of {len(latencies)} moves followed"
     handle_bytes = [e["bytes"] for e in kernel_events if e["ev"] == "handles_sent"]
-    record_latency(page, comms, latencies, load_before, load_after, chains, handle_bytes)
+    record_latency(page, comms, latencies, load_before, load_after, chains, handle_bytes, shown_kinds)
     if os.environ.get("HUMOCAP_SCREENSHOT"):      # the README's picture: the editor after the twelve drags
         page.screenshot(path=os.environ["HUMOCAP_SCREENSHOT"], timeout=30_000)
 
