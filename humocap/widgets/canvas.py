@@ -205,7 +205,7 @@ function render({ model, el }) {
     if (!value || !value.byteLength || value === lastValue) return;
     lastValue = value;
     const n = ++imageN;
-    if (drag && typeof ImageDecoder === 'function') showDraft(value, n);
+    if (drag && typeof ImageDecoder === 'function' && !window.__hcNoLayer) showDraft(value, n);   // (a profile's A/B)
     else toImg(value, n);
   }
   function toImg(value, n) {

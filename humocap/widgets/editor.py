@@ -170,6 +170,7 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
         self._playing = False
         self._renders = 0
         self._status_version = -1
+        self._status_residuals = None            # the handles' residuals the status line shows
         self._frame_memo = None
         self._render_error: BaseException | None = None
         self.video_keys = None
@@ -524,6 +525,7 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
         self._update_frame_label()
         s = self.session
         self._status_version = s.version
+        self._status_residuals = self._handles.residuals
         parts = [f"{len(s.keys)} key" + ("" if len(s.keys) == 1 else "s")]
         fitted = self._handles.status()
         if fitted:
@@ -582,7 +584,11 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
                 self._render_error = exc
         self._follow_in_3d(pose)
         self._renders += 1
-        if self._status_version != self.session.version:   # off the hot path: after the image
+        # off the hot path: after the image.  Also when the residuals are newer than the status
+        # line's (a release's status can run on the UI's thread before its image's residuals;
+        # drafts leave it until the release's full image)
+        if (self._status_version != self.session.version
+                or (not draft and self._status_residuals is not self._handles.residuals)):
             self._update_status()
 
     def render_frame(self, scene, frame, pose, view, opacity, camera, *, draft: bool = False) -> bytes:

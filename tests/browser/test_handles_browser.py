@@ -9,7 +9,9 @@ viewport, as a person would:
 2. drags twelve joint handles (shoulders, elbows, wrists, hips, knees, ankles) with the
    mouse onto the shared MediaPipe landmarks of that frame (``..._mediapipe.json``, read as
    ``tests/test_fit_data.py`` does), a few pointer moves each, timing every pointer move →
-   new composited ``<img>`` in the page; then checks that the key file holds the twelve
+   new composited image on screen, in the page (the canvas draws a drag's images on its
+   draft layer: the time ends at the next animation frame after the draw; an image shown by
+   the ``<img>`` ends at its ``load``); then checks that the key file holds the twelve
    targets where they were dropped (video pixels) and that the pose it holds projects
    within 5 px RMS of the drop points (computed here, from the file);
 3. picks a limb's end handle and presses F: the 3D (top) view changes, the handles' pixels
@@ -23,8 +25,9 @@ It runs with JupyterLab's ``commsOverSubshells`` ``"disabled"`` and ``"perCommTa
 The drag latency (median, p90) goes to the "browser timings" section of pytest's summary and
 to ``benchmarks/RESULTS.md``, one section per setting (``HUMOCAP_BROWSER_RESULTS`` names
 another file), rewritten by every run of the test, with where the time goes: the canvas's
-page events (``window.__hcTrace``) and the kernel's (the notebook's ``PROFILE``: message in,
-fit, render, JPEG, image sent), both epoch ms on the one clock of this machine, followed
+page events (``window.__hcTrace``, and every websocket message the page receives) and the
+kernel's (the notebook's ``PROFILE``: message in, fit, render, JPEG, the message handed to
+ZMQ), epoch ms all on the one clock of this machine, followed
 move by move (:func:`move_breakdown`), and the latency of the stick figure the browser
 draws from the fit before the image comes.
 
@@ -538,7 +541,10 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
     dropped = {}
     grabs_missed: list[tuple[str, str | None]] = []
     shown_kinds: list[str] = []
+    ab = bool(os.environ.get("HUMOCAP_DRAG_AB"))                 # a profile: every other drag via the <img>
     for n, name in enumerate(JOINTS, start=1):
+        if ab:
+            page.evaluate("v => { window.__hcNoLayer = v; }", n % 2 == 0)
         css = drag(page, stage, name, to_display(landmarks[name]), latencies, grabs_missed, shown_kinds)
         dropped[name] = to_video(stage.display(css))              # where it went, as the page drew it
         # the release's last update (the status line, after its image and handles): nothing
