@@ -652,6 +652,10 @@ def test_drag_twelve_handles_onto_the_landmarks_flip_and_reload(handles_lab, str
     reload_and_reopen(page, handles_lab, NOTEBOOK.name)
     state = run_all_cells(page, timeout=180)
     assert state["errors"] == [] and state["stderr"] == [], state
+    # the run ends at the last cell (the notebook is longer by the profile's cell): back to
+    # the editor's, which JupyterLab may not draw while it is out of view
+    page.evaluate("""async () => { const nb = window.jupyterapp.shell.currentWidget.content;
+      const cell = nb.widgets.find(c => c.model.type === 'code'); if (cell) await nb.scrollToCell(cell, 'start'); }""")
     page.wait_for_function(f"() => document.querySelectorAll('.hc-handle.hc-has-target').length === {len(JOINTS)}",
                            timeout=WAIT_S * 1000)
     output_area(page).locator(".hc-stage").first.scroll_into_view_if_needed()
