@@ -271,12 +271,15 @@ def drag_handle(ed: Editor, mapping: Mapping, name: str, drop_shown) -> np.ndarr
     end = mapping.css(drop_shown) + offset
     page.mouse.move(*start)
     page.mouse.down()
+    layer = ed.root.locator("canvas.hc-draft").first      # a drag's images are drawn there
     for k in range(1, STEPS + 1):
         previous = ed.image.get_attribute("src")
+        shown = int(layer.get_attribute("data-shown") or 0)
         # bowed upwards: every move moves the handle (a new image) even when it starts near its drop
         page.mouse.move(*(start + (end - start) * k / STEPS + np.array([0.0, -8.0]) * math.sin(math.pi * k / STEPS)))
-        wait_image_change(page, ed.image, previous, timeout=WAIT_S,
-                          pressed_at=page.evaluate("() => performance.now()"))
+        page.wait_for_function(
+            "([layer, img, n, src]) => +(layer.dataset.shown || 0) > n || (img.src && img.src !== src)",
+            arg=[layer.element_handle(), ed.image.element_handle(), shown, previous], timeout=WAIT_S * 1000)
     page.mouse.up()
     wait_answered(ed)
     return end - offset
