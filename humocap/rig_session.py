@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import fit
-from .fit.views import MultiViewDragFit, MultiViewFit
 from .camera import Camera
 from .errors import HumocapError
+from .fit.views import MultiViewDragFit, MultiViewFit
 from .io.rigkeys import RigKeyframeSet
 from .session import PoseSession
 from .skeleton import forward_kinematics

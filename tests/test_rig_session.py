@@ -65,7 +65,7 @@ def test_targets_in_two_views_recover_the_pose_that_made_them():
     truth = truth_pose()
     seen = {name: pixels(cam, truth) for name, cam in CAMS.items()}
     s = new_session()
-    for i, joint in enumerate(JOINTS):                 # each joint dropped where it is, in both views
+    for joint in JOINTS:                               # each joint dropped where it is, in both views
         for view in CAMS:
             s.drag_in(view, joint, seen[view][joint], final=True)
     _, tf_fit = forward_kinematics(SK, s.pose.root_position, s.pose.rotations)

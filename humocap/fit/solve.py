@@ -35,7 +35,15 @@ from ..skeleton import Skeleton
 from . import _setup
 from ._lm import State, evaluate, solve
 from ._model import N_ROOT, Model, camera_base
-from .depth import KEEP_MARGIN, branches_of_state, choose_flips, depth_alternatives, flip_state, limbs, neighbour_directions
+from .depth import (
+    KEEP_MARGIN,
+    branches_of_state,
+    choose_flips,
+    depth_alternatives,
+    flip_state,
+    limbs,
+    neighbour_directions,
+)
 
 __all__ = ["PoseFit", "fit_pose", "release_fit", "DragFit", "TORSO", "START_HEADINGS_DEG", "RESTART_PX",
            "RESTART_TARGETS"]

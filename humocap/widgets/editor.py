@@ -39,7 +39,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-import weakref
 from collections.abc import Callable
 from html import escape
 from pathlib import Path
@@ -57,6 +56,7 @@ from ..overlay import draw_pose, encode_jpeg
 from ..session import PoseSession
 from ..skeleton import Skeleton, forward_kinematics
 from ..video import VideoSource, resize
+from . import owners
 from .handles import Handles
 from .layout import JOINT_GROUPS, EditorLayout
 from .output import EditorOutput
@@ -67,10 +67,12 @@ from .suggest import KeySuggestions
 
 __all__ = ["PoseEditor", "JOINT_GROUPS"]
 
+#: What an editor says when a newer one (a cell re-run) took its key file over.
+REPLACED_NOTICE = owners.REPLACED_NOTICE
+
 #: What a closed editor says over its frame.
 CLOSED_NOTICE = "closed: run the cell again"
 #: ... and one that a newer editor on the same key file replaced.
-REPLACED_NOTICE = "closed: a newer editor opened this key file (run this cell again to edit here)"
 
 #: While a handle is dragged the frame is rendered at this fraction of the view's size and
 #: encoded at DRAFT_QUALITY (the release renders it in full): at 1280×720, mesh view, render
@@ -81,8 +83,6 @@ DRAFT_QUALITY = 70
 DRAFT_MIN_WIDTH = 400
 
 # The open editor of each key file (by resolved path): a new editor on the file closes it.
-_OPEN_EDITORS: dict[str, weakref.ref] = {}
-_OPEN_LOCK = threading.Lock()
 
 
 class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, EditorProposals, EditorOutput):
@@ -194,13 +194,7 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
 
     # ------------------------------------------------------------------ set-up
     def _take_over_key_file(self) -> None:
-        key = os.path.realpath(self.keys_path)
-        with _OPEN_LOCK:
-            ref = _OPEN_EDITORS.get(key)
-            old = ref() if ref is not None else None
-            _OPEN_EDITORS[key] = weakref.ref(self)
-        if old is not None and old is not self and not old.closed:
-            old.close(notice=REPLACED_NOTICE)
+        owners.take_over(self.keys_path, self)
 
     @property
     def closed(self) -> bool:
@@ -673,11 +667,7 @@ class PoseEditor(EditorLayout, EditorStage, EditorReplay, KeySuggestions, Editor
             self._forget_key_file()
 
     def _forget_key_file(self) -> None:
-        with _OPEN_LOCK:
-            key = os.path.realpath(self.keys_path)
-            ref = _OPEN_EDITORS.get(key)
-            if ref is not None and ref() is self:
-                del _OPEN_EDITORS[key]
+        owners.release(self.keys_path, self)
 
     def _show_closed(self, notice: str) -> None:
         """Grey the widgets out (disabled) and say why, over the frame and in the status line."""

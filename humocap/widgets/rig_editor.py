@@ -123,8 +123,8 @@ class RigEditor:
         views_box = W.HBox(columns, layout=W.Layout(flex_flow="row wrap"))
         views_box.add_class("hc-rig")
         legend = " ".join(f'<span style="color:{e.hex}">●</span> {e.text}' for e in COLOR_LEGEND)
-        self.widget = W.VBox([W.HTML(_STYLE), views_box, self.frame_slider,
-                              W.HBox([self.propose_button, self.undo_button, self.redo_button, W.HTML(legend)]), self.status])
+        buttons = W.HBox([self.propose_button, self.undo_button, self.redo_button, W.HTML(legend)])
+        self.widget = W.VBox([W.HTML(_STYLE), views_box, self.frame_slider, buttons, self.status])
         self.last_error: str = ""
         self.refresh()
 
