@@ -50,11 +50,14 @@ Part = tuple[Callable[..., Any], tuple]
 @dataclass(frozen=True)
 class Unit:
     """One input's work: ``parts`` (function, args) and ``final`` (function, args), called
-    as ``final(*args, [part results in order])``.  ``name`` shows in Dask's dashboard."""
+    as ``final(*args, [part results in order])``.  ``name`` shows in Dask's dashboard;
+    ``size`` (the bytes of its input, or any measure of its work) orders the work on Dask:
+    the units whose parts are the largest first (:func:`execute`)."""
 
     name: str
     parts: tuple[Part, ...]
     final: Part
+    size: float = 0.0
 
 
 @dataclass
@@ -109,9 +112,10 @@ def _part(fn: Callable, *args: Any) -> Any:
         raise _portable(exc) from None
 
 
-def _whole(fn: Callable, args: tuple, final: Callable, final_args: tuple) -> Any:
-    """A unit of one part as one task: the part, then the final step (one round trip)."""
-    return _finish(final, final_args, _part(fn, *args))
+def _whole(fn: Callable | None, args: tuple, final: Callable, final_args: tuple) -> Any:
+    """A unit of one part (``fn``; None: no part) as one task: the part, then the final
+    step (one round trip)."""
+    return _finish(final, final_args, *([] if fn is None else [_part(fn, *args)]))
 
 
 def _finish(final: Callable, args: tuple, *results: Any) -> Any:
@@ -123,23 +127,42 @@ def _finish(final: Callable, args: tuple, *results: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- clusters
+def _set_by_user(key: str) -> bool:
+    """Whether ``dask.config`` holds another value for ``key`` than Dask's own default."""
+    import dask
+    packaged = dask.config.merge(*dask.config.defaults)
+    return dask.config.get(key, None) != dask.config.get(key, None, config=packaged)
+
+
 def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_FAILURES,
-                 silence_logs: int = logging.ERROR):
+                 silence_logs: int = logging.ERROR, preload: Sequence[str] = ()):
     """A :class:`distributed.Client` on a new LocalCluster on 127.0.0.1, over TLS with
     temporary keys (its dashboard, read-only, on a free port of 127.0.0.1): ``workers``
     single-threaded processes (default: one per usable CPU), each task sent to a worker only
     when it has a free thread (so that a worker's death touches only the task it was
-    running).  Close the client and its cluster with ``client.close();
-    client.cluster.close()`` or use :func:`open_client`."""
+    running).  ``preload``: modules every worker imports as it starts (and a worker the
+    nanny starts again after a crash), before it takes a task.  Close the client and its
+    cluster with ``client.close(); client.cluster.close()`` or use :func:`open_client`.
+
+    Two of Dask's defaults are changed, for speed, measured (``benchmarks/RESULTS.md``,
+    batch section): the nanny does not set ``MALLOC_TRIM_THRESHOLD_`` in its workers'
+    environment (any such setting turns off glibc's dynamic mmap threshold, so every numpy
+    temporary over 128 kB becomes a fresh mmap: page faults and zeroing, +25 to 35 % CPU on
+    the study's tasks), and the workers' statistical profiler (a thread that takes the GIL
+    every 10 ms) is off; ``dask.config`` settings of the caller's win over both."""
     import dask
     from distributed import Client, LocalCluster
 
     n = usable_cpus() if workers is None else int(workers)
     if n < 1:
         raise HumocapError(f"workers: expected at least 1, got {workers!r}")
+    defaults = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                "distributed.worker.profile.enabled": False}
     settings = {"distributed.scheduler.allowed-failures": int(allowed_failures),
-                "distributed.scheduler.worker-saturation": 1.0}
-    with dask.config.set(settings):
+                "distributed.scheduler.worker-saturation": 1.0,
+                "distributed.worker.preload": [*dask.config.get("distributed.worker.preload", []),
+                                               *preload]}
+    with dask.config.set({k: v for k, v in defaults.items() if not _set_by_user(k)}), dask.config.set(settings):
         # security=True: TLS with keys made for this cluster alone, held by this process
         # and its workers; anyone else on the machine is refused (the scheduler runs any
         # function it is sent, so a plain 127.0.0.1 port would let every local user run code)
@@ -155,10 +178,10 @@ def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_
 
 @contextlib.contextmanager
 def open_client(client=None, *, workers: int | None = None, scheduler: str | None = None,
-                serial: bool = False) -> Iterator[Any]:
+                serial: bool = False, preload: Sequence[str] = ()) -> Iterator[Any]:
     """The client to run on, closed at the end if opened here: ``client`` itself; None with
     ``serial``; a client of the cluster at ``scheduler`` (or ``$DASK_SCHEDULER_ADDRESS``);
-    else a new :func:`local_client` of ``workers`` processes."""
+    else a new :func:`local_client` of ``workers`` processes that import ``preload``."""
     if serial or client is not None:
         yield None if serial else client
         return
@@ -174,7 +197,7 @@ def open_client(client=None, *, workers: int | None = None, scheduler: str | Non
         finally:
             c.close()
         return
-    c = local_client(workers)
+    c = local_client(workers, preload=preload)
     try:
         yield c
     finally:
@@ -211,48 +234,85 @@ def _run_serial(units: Sequence[Unit], on_done: Callable[[Outcome], None] | None
     return out
 
 
+class _Threads:
+    """The cluster's thread count, asked of the scheduler at most once every ``every``
+    seconds (a round trip each time; workers come and go, but not every few ms)."""
+
+    def __init__(self, client, every: float = 1.0):
+        self.client, self.every, self.at, self.n = client, every, -float("inf"), 1
+
+    def __call__(self) -> int:
+        now = time.monotonic()
+        if now - self.at >= self.every:
+            try:
+                self.n = max(1, sum(self.client.nthreads().values()))
+            except Exception:  # pragma: no cover - a scheduler that does not answer now
+                pass
+            self.at = now
+        return self.n
+
+
 def _run_dask(client, units: Sequence[Unit], on_done: Callable[[Outcome], None] | None,
               retries: int) -> list[Outcome]:
-    """Units are handed to the scheduler a few at a time (as many as the cluster has
-    threads, counted again at each refill): a worker then holds only what it runs, so a
-    worker's death makes no other input's waiting task "suspicious" (Dask counts a death
-    against every task on that worker, queued or running)."""
+    """Tasks are handed to the scheduler one per free thread of the cluster, in the units'
+    order and each unit's parts in order, the next one as soon as one finishes: so a worker
+    holds only the task it runs (Dask counts a worker's death against every task assigned
+    to it, queued or running, and fails a task after ``allowed-failures`` deaths: a queue
+    on a worker would make an input that kills workers fail its neighbours too), and the
+    workers are kept busy to the end, list-scheduled longest first (:func:`execute`'s
+    order).  A unit of one part (or none) is one task (the part, then its final step); a
+    unit of several has a task per part and a final task that depends on them, submitted
+    with its last part (it takes no slot: it only assembles the parts' results and writes
+    them)."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
     token = secrets.token_hex(4)
-    finals: dict[Any, int] = {}
+    tasks = iter([(i, k) for i, u in enumerate(units) for k in range(max(1, len(u.parts)))])
+    finals: dict[Any, int] = {}                     # a unit's last future -> the unit
+    parts: dict[int, list] = {}                     # the parts' futures of units not done
     started: list[float] = [0.0] * len(units)
+    threads = _Threads(client)
+    running = as_completed(loop=client.loop)
+    in_flight = 0
 
-    def submit(i: int):
+    def submit(i: int, k: int) -> None:
         unit = units[i]
-        started[i] = time.perf_counter()
+        if k == 0:
+            started[i] = time.perf_counter()
         key = f"{unit.name}-{token}"
-        if len(unit.parts) == 1:
-            (fn, args), = unit.parts
+        if len(unit.parts) <= 1:
+            fn, args = unit.parts[0] if unit.parts else (None, ())
             fut = client.submit(_whole, fn, args, unit.final[0], unit.final[1], key=key, retries=retries,
                                 pure=False)
+            finals[fut] = i
         else:
-            parts = [client.submit(_part, fn, *args, key=f"{unit.name}-part{k}-{token}", retries=retries,
-                                   pure=False) for k, (fn, args) in enumerate(unit.parts)]
-            fut = client.submit(_finish, unit.final[0], unit.final[1], *parts, key=key, retries=retries,
+            fn, args = unit.parts[k]
+            fut = client.submit(_part, fn, *args, key=f"{unit.name}-part{k}-{token}", retries=retries,
                                 pure=False)
-        finals[fut] = i
-        return fut
+            parts.setdefault(i, []).append(fut)
+            if k == len(unit.parts) - 1:
+                last = client.submit(_finish, unit.final[0], unit.final[1], *parts[i], key=key,
+                                     retries=retries, pure=False)
+                finals[last] = i
+                running.add(last)
+        running.add(fut)
 
-    def window() -> int:
-        try:
-            return max(1, sum(client.nthreads().values()))
-        except Exception:  # pragma: no cover - a scheduler that does not answer now
-            return 1
+    def refill() -> None:
+        nonlocal in_flight
+        for _, (i, k) in zip(range(max(0, threads() - in_flight)), tasks):
+            submit(i, k)
+            in_flight += 1
 
-    pending = iter(range(len(units)))
-    running = as_completed([submit(i) for _, i in zip(range(window()), pending)])
-    in_flight = running.count()
+    refill()
     out: list[Outcome | None] = [None] * len(units)
     for fut in running:
-        in_flight -= 1
-        i = finals.pop(fut)
+        i = finals.pop(fut, None)
+        if i is None or len(units[i].parts) <= 1:   # a part (or a whole unit) frees its slot
+            in_flight -= 1
+        if i is None:                               # held until its final step is done
+            refill()
+            continue
         unit = units[i]
         try:
             outcome = Outcome(unit, fut.result())
@@ -263,10 +323,9 @@ def _run_dask(client, units: Sequence[Unit], on_done: Callable[[Outcome], None] 
             outcome = Outcome(unit, error=_describe(exc), exception=exc)
         outcome.seconds = time.perf_counter() - started[i]
         out[i] = outcome
-        fut.release()
-        for _, k in zip(range(max(0, window() - in_flight)), pending):
-            running.add(submit(k))
-            in_flight += 1
+        for f in [fut, *parts.pop(i, [])]:
+            f.release()
+        refill()
         if on_done:
             on_done(outcome)
     return [o for o in out if o is not None]
@@ -276,12 +335,17 @@ def execute(units: Sequence[Unit], client=None, *, on_done: Callable[[Outcome], 
             retries: int = 0) -> list[Outcome]:
     """Run every unit; their outcomes in the units' order.
 
-    ``client`` None runs them here, one after another; a :class:`distributed.Client` runs
-    them on its cluster (submitted all at once; the scheduler orders them).  ``on_done``
-    is called with each :class:`Outcome` as its unit finishes (in this thread)."""
+    ``client`` None runs them here, one after another, in their order; a
+    :class:`distributed.Client` runs them on its cluster, the units whose parts are the
+    largest (:attr:`Unit.size` over the number of parts) first, so that the cluster is
+    left with small tasks at the end and its workers finish together.  ``on_done`` is
+    called with each :class:`Outcome` as its unit finishes (in this thread)."""
     units = list(units)
     if not units:
         return []
     if client is None:
         return _run_serial(units, on_done)
-    return _run_dask(client, units, on_done, int(retries))
+    order = sorted(range(len(units)), key=lambda i: -units[i].size / max(1, len(units[i].parts)))
+    outcomes = _run_dask(client, [units[i] for i in order], on_done, int(retries))
+    by_unit = {id(o.unit): o for o in outcomes}
+    return [by_unit[id(u)] for u in units if id(u) in by_unit]

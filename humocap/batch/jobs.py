@@ -5,7 +5,8 @@ A job is data plus a few module-level functions, so that adding one is a few lin
 
     register(Job("detect", "videos → per-frame detection files", VIDEO_SUFFIXES, detect_write,
                  lambda stem, digest, p: f"{stem}.{digest}.detections.npz",
-                 (Param("smooth", True, "the tracker's One-Euro smoothing"),)))
+                 (Param("smooth", True, "the tracker's One-Euro smoothing"),),
+                 modules=("humocap.detect.store",)))
 
 with ``detect_write(out_path, input_path, params, results)`` calling the detector and
 writing ``out_path`` atomically.  ``parts`` splits an input into units of work that may run
@@ -117,7 +118,8 @@ class Job:
     results ``write`` receives (default none: ``write`` does it all); ``sources(input_path,
     params)`` the files hashed into the name (default the input); ``finish(items, out,
     params, result)`` runs once at the end over the done and skipped items and returns
-    the files it wrote."""
+    the files it wrote; ``modules`` are imported by the workers of a LocalCluster that
+    :func:`humocap.batch.run` starts, as they start (so that no task pays for them)."""
 
     name: str
     help: str
@@ -128,6 +130,7 @@ class Job:
     parts: Callable[[str, dict], list] = _one_part
     sources: Callable[[str, dict], list[str]] = _own_file
     finish: Callable[..., list[Path]] | None = None
+    modules: tuple[str, ...] = ()
 
     def check(self, params: dict | None) -> dict:
         """All of this job's parameters, defaults filled in, checked (HumocapError)."""
@@ -328,7 +331,8 @@ def check_write(out_path: str, path: str, params: dict, results: list) -> dict:
 def _register_builtin() -> None:
     register(Job("study", "mocap clips → the key-frame study's tables (per clip, then study.md)",
                  (".bvh",), study_write, lambda s, d, p: f"{s}.{d}.study.json", _study_params(),
-                 parts=study_parts, finish=study_finish))
+                 parts=study_parts, finish=study_finish,
+                 modules=("humocap.study.run", "humocap.study.records")))
     register(Job("export", "key files or BVH → BVH, glTF, X3D, VRML, CSV, or an overlay video",
                  (".humocap.json", ".json", ".bvh", ".x3d"), export_write,
                  lambda s, d, p: f"{s}.{d}.{p['to']}",
@@ -338,7 +342,7 @@ def _register_builtin() -> None:
                   Param("view", "skeleton", "of an overlay video", choices=("skeleton", "mesh")),
                   Param("codec", None, "of an overlay video (default: by its suffix)",
                         choices=(None, "mpeg4", "h264", "mjpeg"))),
-                 sources=export_sources))
+                 sources=export_sources, modules=("humocap.cli",)))
     register(Job("suggest", "mocap or video → suggested key frames (a JSON per input)",
                  (".bvh",) + VIDEO_SUFFIXES, suggest_write, lambda s, d, p: f"{s}.{d}.keys.json",
                  (Param("max_error", 5.0, "mocap: the error bound, degrees"),
@@ -346,16 +350,18 @@ def _register_builtin() -> None:
                   Param("keep_glitches", False, "mocap: bound the joints that flip between frames too"),
                   Param("min_gap_s", 0.3, "video: candidates closer than this are one"),
                   Param("step", 1, "video: analyse every STEP-th frame"),
-                  Param("max_width", 320, "video: analysis width, px"))))
+                  Param("max_width", 320, "video: analysis width, px")),
+                 modules=("humocap.advice", "humocap.study.run")))
     register(Job("detect", "videos → BlazePose's landmarks in every frame (a .npz per video)",
                  VIDEO_SUFFIXES, detect_write, lambda s, d, p: f"{s}.{d}.detections.npz",
-                 (Param("smooth", True, "the tracker's One-Euro smoothing"),)))
+                 (Param("smooth", True, "the tracker's One-Euro smoothing"),),
+                 modules=("humocap.detect.store",)))
     register(Job("check", "key files + their videos → where the in-betweens leave the person (a JSON each)",
                  (".humocap.json", ".json"), check_write, lambda s, d, p: f"{s}.{d}.check.json",
                  (Param("method", "slerp", "interpolation between keys", choices=METHODS),
                   Param("threshold_px", 30.0, "a frame further than this from the person is flagged"),
                   Param("min_visibility", 0.5, "landmarks less visible than this do not count")),
-                 sources=check_sources))
+                 sources=check_sources, modules=("humocap.detect.check",)))
 
 
 _register_builtin()

@@ -168,7 +168,10 @@ def run(job: str | Job, inputs: Iterable[str | os.PathLike] | str | os.PathLike,
     client : distributed.Client, optional
         Run on its cluster.  Without one: ``serial`` runs here; ``scheduler`` (or
         ``$DASK_SCHEDULER_ADDRESS``) connects to a running cluster; else a LocalCluster
-        of ``workers`` processes (default one per usable CPU) is started and closed.
+        of ``workers`` processes (default one per usable CPU) is started and closed, its
+        workers importing the job's :attr:`~Job.modules` as they start.  With one task
+        to do (or none) and none of ``client``, ``scheduler`` and ``workers`` given, it
+        runs here: a LocalCluster would only add its start-up.
     params : dict, optional
         The job's parameters (:attr:`Job.params`; the rest take their defaults).
     force : bool
@@ -213,11 +216,9 @@ def run(job: str | Job, inputs: Iterable[str | os.PathLike] | str | os.PathLike,
             item.status, item.error = "failed", f"{type(exc).__name__}: {exc}"
             continue
         todo[name] = [item]
-        size = sum(os.path.getsize(s) for s in sources)
-        units.append((size, Unit(f"{job.name}-{stem(f)}", parts,
-                                 (job.write, (str(out / name), f, params)))))
-    units.sort(key=lambda u: -u[0])                 # the most work first
-    by_unit = {id(u): todo[Path(u.final[1][0]).name] for _, u in units}
+        units.append(Unit(f"{job.name}-{stem(f)}", parts, (job.write, (str(out / name), f, params)),
+                          size=sum(os.path.getsize(s) for s in sources)))
+    by_unit = {id(u): todo[Path(u.final[1][0]).name] for u in units}
     result = BatchResult(job.name, out, items)
     bar = None
 
@@ -231,16 +232,22 @@ def run(job: str | Job, inputs: Iterable[str | os.PathLike] | str | os.PathLike,
         if bar is not None:
             bar.update(1)
 
-    with open_client(client, workers=workers, scheduler=scheduler, serial=serial) as c:
+    # one task or none: a LocalCluster would add its start-up (a second or more) and nothing
+    # else, so it runs here unless a cluster was asked for (a client, an address, --workers)
+    here = serial or (client is None and workers is None and not (scheduler or os.environ.get(
+        "DASK_SCHEDULER_ADDRESS")) and sum(len(u.parts) or 1 for u in units) <= 1)
+    with open_client(client, workers=workers, scheduler=scheduler, serial=here, preload=job.modules) as c:
         result.workers = 0 if c is None else len(c.scheduler_info()["workers"])
         result.dashboard = dashboard_link(c)
-        if progress and c is not None:
-            shown = result.dashboard or "not served (install bokeh for Dask's dashboard)"
+        if progress:
+            where = (f"{result.workers} workers; dashboard: "
+                     f"{result.dashboard or 'not served (install bokeh for Dask’s dashboard)'}"
+                     if c is not None else "in this process" + ("" if serial else " (one task: no cluster)"))
             print(f"humocap batch {job.name}: {len(units)} to do, {len(items) - len(units)} done or "
-                  f"failed already; {result.workers} workers; dashboard: {shown}", file=sys.stderr, flush=True)
+                  f"failed already; {where}", file=sys.stderr, flush=True)
         bar = _progress_bar(len(units), f"{job.name}", progress and bool(units))
         try:
-            execute([u for _, u in units], c, on_done=finished, retries=retries)
+            execute(units, c, on_done=finished, retries=retries)
         finally:
             if bar is not None:
                 bar.close()

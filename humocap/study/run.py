@@ -422,14 +422,14 @@ TaskResult = tuple[object, float, float]
 @functools.lru_cache(maxsize=4)
 def _variant(path: str, fps: float | None, exclude_glitches: bool) -> tuple[str, Motion, tuple[int, ...]]:
     """A clip as captured (``fps=None``) or resampled, its name and glitch joints (cached:
-    the tasks of one clip in one process load it once; the cache changes no result)."""
+    the tasks of one clip in one process load it once, and its resampling starts from the
+    clip as captured, cached; the cache changes no result)."""
+    if fps is not None:
+        name, captured, exclude = _variant(path, None, exclude_glitches)
+        return f"{name}@{fps:g}fps", resample(captured, fps), exclude
     _, motion = load_clip(path)
     exclude = tuple(glitch_joints(motion)) if exclude_glitches else ()
-    name = _clip_name(path)
-    if fps is not None:
-        motion = resample(motion, fps)
-        name += f"@{fps:g}fps"
-    return name, motion, exclude
+    return _clip_name(path), motion, exclude
 
 
 def errors_task(path: str, fps: float | None, exclude_glitches: bool,
@@ -619,10 +619,9 @@ def run_study(paths: Iterable[str | os.PathLike], everys: Sequence[int] = DEFAUL
             raise HumocapError(f"methods: expected any of {', '.join(METHODS)}, got {m!r}")
     t0 = time.perf_counter()
     units = [Unit(f"study-{_clip_name(f)}", tuple(clip_parts(f, everys, methods, resample_fps, advice,
-                                                             exclude_glitches)), (assemble_clip, (f,)))
+                                                             exclude_glitches)), (assemble_clip, (f,)),
+                  size=os.path.getsize(f))        # on Dask the largest parts go first
              for f in files]
-    # the most work first, so that no worker is left with a long clip at the end
-    order = sorted(range(len(units)), key=lambda i: -os.path.getsize(files[i]))
     done = 0
 
     def finished(outcome) -> None:
@@ -631,11 +630,10 @@ def run_study(paths: Iterable[str | os.PathLike], everys: Sequence[int] = DEFAUL
         if progress and outcome.ok:
             progress(done, len(units), outcome.value)
 
-    with open_client(client, workers=workers, serial=client is None and workers <= 1) as c:
-        outcomes = execute([units[i] for i in order], c, on_done=finished)
+    with open_client(client, workers=workers, serial=client is None and workers <= 1,
+                     preload=("humocap.study.run",)) as c:
+        ordered = execute(units, c, on_done=finished)
         n_workers = 1 if c is None else len(c.scheduler_info()["workers"])
-    by_unit = {id(o.unit): o for o in outcomes}
-    ordered = [by_unit[id(u)] for u in units]
     for o in ordered:
         if not o.ok:
             raise o.exception if o.exception is not None else HumocapError(o.error)
