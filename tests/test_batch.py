@@ -19,7 +19,7 @@ import pytest
 
 from humocap import Motion
 from humocap.advice import suggest_keys
-from humocap.batch import JOBS, local_client, run
+from humocap.batch import JOBS, Unit, execute, local_client, run
 from humocap.batch.jobs import stem
 from humocap.cli import main as cli_main
 from humocap.errors import HumocapError
@@ -284,6 +284,56 @@ def test_export_draws_an_overlay_video_over_the_key_files_video(tmp_path):
     other = run("export", [tmp_path / "k.humocap.json"], tmp_path / "out", params={"to": "mp4"},
                 serial=True, progress=False)
     assert other.done == 1 and other.items[0].output != result.items[0].output
+
+
+def test_units_of_no_part_one_part_and_several_run_on_dask_and_come_back_in_their_order(client):
+    # sizes make the engine hand them out in another order (largest parts first)
+    units = [Unit("none", (), (len, ()), size=1),                            # len([]): no part
+             Unit("three", tuple((abs, (x,)) for x in (-2, 3, -4)), (sorted, ()), size=900),
+             Unit("one", ((abs, (-7,)),), (sum, ()), size=50)]
+    outcomes = execute(units, client)
+    assert [o.unit.name for o in outcomes] == ["none", "three", "one"]
+    assert [o.value for o in outcomes] == [0, [2, 3, 4], 7]
+
+
+def test_a_job_of_whole_tasks_on_two_workers_gives_the_serial_bytes(client, clips, tmp_path):
+    serial = run("suggest", clips[:3], tmp_path / "serial", params={"max_error": 4.0}, serial=True,
+                 progress=False)
+    parallel = run("suggest", clips[:3], tmp_path / "dask", client, params={"max_error": 4.0}, progress=False)
+    assert serial.done == parallel.done == 3 and parallel.workers == 2
+    for a, b in zip(serial.items, parallel.items, strict=True):
+        assert (tmp_path / "dask" / b.output).read_bytes() == (tmp_path / "serial" / a.output).read_bytes()
+
+
+def test_one_task_runs_in_this_process_unless_a_cluster_is_asked_for(clips, tmp_path, monkeypatch):
+    import humocap.batch.engine as engine
+
+    def no_cluster(*a, **k):
+        raise AssertionError("a LocalCluster was started for one task")
+
+    monkeypatch.setattr(engine, "local_client", no_cluster)
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
+    result = run("study", clips[:1], tmp_path, params=PARAMS, progress=False)
+    assert result.ok and result.done == 1 and result.workers == 0          # 0: in this process
+    assert run("study", clips[:1], tmp_path, params=PARAMS, progress=False).skipped == 1
+    with pytest.raises(AssertionError, match="LocalCluster was started"):
+        run("study", clips[:1], tmp_path, params=PARAMS, workers=1, force=True, progress=False)
+    with pytest.raises(AssertionError, match="LocalCluster was started"):
+        run("study", clips[:2], tmp_path, params=PARAMS, force=True, progress=False)
+
+
+def test_local_workers_import_the_preloads_and_lack_dasks_malloc_trim_setting():
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        pytest.skip("this process's environment sets MALLOC_TRIM_THRESHOLD_ (its workers inherit it)")
+    c = local_client(1, preload=("json.tool",))
+    try:
+        seen = c.run(lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), "json.tool" in sys.modules))
+    finally:
+        cluster = c.cluster
+        c.close()
+        cluster.close()
+    assert list(seen.values()) == [(None, True)]
+    assert "MALLOC_TRIM_THRESHOLD_" not in os.environ                     # the nanny wrote none here
 
 
 def test_a_file_format_error_crosses_a_process_whole():

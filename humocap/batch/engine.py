@@ -135,7 +135,7 @@ def _set_by_user(key: str) -> bool:
 
 
 def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_FAILURES,
-                 silence_logs: int = logging.ERROR, preload: Sequence[str] = ()):
+                 silence_logs: int = logging.ERROR, preload: Sequence[str] = (), tuned: bool = True):
     """A :class:`distributed.Client` on a new LocalCluster on 127.0.0.1, over TLS with
     temporary keys (its dashboard, read-only, on a free port of 127.0.0.1): ``workers``
     single-threaded processes (default: one per usable CPU), each task sent to a worker only
@@ -149,7 +149,8 @@ def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_
     environment (any such setting turns off glibc's dynamic mmap threshold, so every numpy
     temporary over 128 kB becomes a fresh mmap: page faults and zeroing, +25 to 35 % CPU on
     the study's tasks), and the workers' statistical profiler (a thread that takes the GIL
-    every 10 ms) is off; ``dask.config`` settings of the caller's win over both."""
+    every 10 ms) is off; ``dask.config`` settings of the caller's win over both, and
+    ``tuned=False`` keeps Dask's defaults (to compare)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -162,7 +163,8 @@ def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_
                 "distributed.scheduler.worker-saturation": 1.0,
                 "distributed.worker.preload": [*dask.config.get("distributed.worker.preload", []),
                                                *preload]}
-    with dask.config.set({k: v for k, v in defaults.items() if not _set_by_user(k)}), dask.config.set(settings):
+    ours = {k: v for k, v in defaults.items() if tuned and not _set_by_user(k)}
+    with dask.config.set(ours), dask.config.set(settings):
         # security=True: TLS with keys made for this cluster alone, held by this process
         # and its workers; anyone else on the machine is refused (the scheduler runs any
         # function it is sent, so a plain 127.0.0.1 port would let every local user run code)
