@@ -149,6 +149,7 @@ def speedup(clips, rounds: int, loads: list) -> dict:
     fresh = {1: [], 2: []}
     startup = {1: [], 2: []}
     cpu = {1: [], 2: []}
+    threaded = []
     for r in range(rounds):
         for n in ((1, 2) if r % 2 == 0 else (2, 1)):
             client, s = started(n)
@@ -164,8 +165,14 @@ def speedup(clips, rounds: int, loads: list) -> dict:
             seconds, _ = timed_study(clips, workers=n)
             fresh[n].append(seconds)
             loads.append(load())
-    return {"warm": {n: median(v) for n, v in warm.items()}, "fresh": {n: median(v) for n, v in fresh.items()},
-            "startup": {n: median(v) for n, v in startup.items()}, "cpu": {n: median(v) for n, v in cpu.items()},
+        client, _ = started(1, threads=2)                # one process, two threads: the GIL
+        try:
+            threaded.append(timed_study(clips, client)[0])
+        finally:
+            closed(client)
+    return {"threads": median(threaded), "warm": {n: median(v) for n, v in warm.items()},
+            "fresh": {n: median(v) for n, v in fresh.items()}, "startup": {n: median(v) for n, v in startup.items()},
+            "cpu": {n: median(v) for n, v in cpu.items()},
             "runs": {n: (warm[n], fresh[n]) for n in (1, 2)}}
 
 
@@ -264,6 +271,8 @@ def report(args, clips, sp: dict, ov: dict, loads: list, others: float, steal: f
         f"| `batch.run(clips, workers=n)` whole (cluster start-up and close inside), 1 / 2 workers | "
         f"{sp['fresh'][1]:.1f} s / {sp['fresh'][2]:.1f} s | |",
         f"| **speed-up, 2 workers, start-up included** | **{sf:.2f}x** | >= 1.7x |",
+        f"| 1 worker process of 2 threads, cluster started before | {sp['threads']:.1f} s "
+        f"({sp['warm'][1] / sp['threads']:.2f}x) | |",
         f"| LocalCluster start-up (workers importing the study), 1 / 2 workers | {sp['startup'][1]:.1f} s / "
         f"{sp['startup'][2]:.1f} s | |",
         f"| CPU time of the tasks, 1 / 2 workers | {sp['cpu'][1]:.1f} s / {sp['cpu'][2]:.1f} s | |",

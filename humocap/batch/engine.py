@@ -135,13 +135,16 @@ def _set_by_user(key: str) -> bool:
 
 
 def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_FAILURES,
-                 silence_logs: int = logging.ERROR, preload: Sequence[str] = (), tuned: bool = True):
+                 silence_logs: int = logging.ERROR, preload: Sequence[str] = (), tuned: bool = True,
+                 threads: int = 1):
     """A :class:`distributed.Client` on a new LocalCluster on 127.0.0.1, over TLS with
     temporary keys (its dashboard, read-only, on a free port of 127.0.0.1): ``workers``
     single-threaded processes (default: one per usable CPU), each task sent to a worker only
     when it has a free thread (so that a worker's death touches only the task it was
     running).  ``preload``: modules every worker imports as it starts (and a worker the
-    nanny starts again after a crash), before it takes a task.  Close the client and its
+    nanny starts again after a crash), before it takes a task.  ``threads`` per worker: 1,
+    unless to compare (the study's tasks hold the GIL most of the time: two threads in one
+    process do not run them faster, measured; and a worker's death would touch both).  Close the client and its
     cluster with ``client.close(); client.cluster.close()`` or use :func:`open_client`.
 
     Two of Dask's defaults are changed, for speed, measured (``benchmarks/RESULTS.md``,
@@ -168,7 +171,7 @@ def local_client(workers: int | None = None, *, allowed_failures: int = ALLOWED_
         # security=True: TLS with keys made for this cluster alone, held by this process
         # and its workers; anyone else on the machine is refused (the scheduler runs any
         # function it is sent, so a plain 127.0.0.1 port would let every local user run code)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+        cluster = LocalCluster(n_workers=n, threads_per_worker=int(threads), processes=True, host="127.0.0.1",
                                dashboard_address="127.0.0.1:0", silence_logs=silence_logs,
                                security=True)
         try:
