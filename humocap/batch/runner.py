@@ -240,9 +240,9 @@ def run(job: str | Job, inputs: Iterable[str | os.PathLike] | str | os.PathLike,
         result.workers = 0 if c is None else len(c.scheduler_info()["workers"])
         result.dashboard = dashboard_link(c)
         if progress:
-            where = (f"{result.workers} workers; dashboard: "
-                     f"{result.dashboard or 'not served (install bokeh for Dask’s dashboard)'}"
-                     if c is not None else "in this process" + ("" if serial else " (one task: no cluster)"))
+            shown = result.dashboard or "not served (install bokeh for Dask's dashboard)"
+            where = (f"{result.workers} workers; dashboard: {shown}" if c is not None
+                     else "in this process" + ("" if serial else " (one task at most: no cluster)"))
             print(f"humocap batch {job.name}: {len(units)} to do, {len(items) - len(units)} done or "
                   f"failed already; {where}", file=sys.stderr, flush=True)
         bar = _progress_bar(len(units), f"{job.name}", progress and bool(units))
