@@ -363,8 +363,28 @@ def main() -> int:
     busy1, steal1 = busy_seconds()
     others = max(0.0, (busy1 - busy0) - (own_seconds() - own0))
     body, failed = report(args, clips, sp, ov, loads, others, steal1 - steal0, wall)
-    intro = ["Each run below is one `bench_batch.py` run (its docstring says what each line measures); "
-             "the machine is shared, so the load and what else ran are given with each.", ""]
+    intro = [
+        "Each run below is one `bench_batch.py` run (its docstring says what each line measures); the machine "
+        "is shared, so the load and what else ran are given with each, and the ratios mean something only "
+        "when the other processes left the CPUs mostly free.",
+        "",
+        "Before these runs (21:52, at load 0 to 0.9) the engine measured 1.65x on 2 workers and +27 % (51 ms) "
+        "on one small clip. Where the 51 ms went: the task itself ran slower on the worker. Dask's nanny sets "
+        "`MALLOC_TRIM_THRESHOLD_=65536` in its workers' environment; any such setting turns off glibc's "
+        "dynamic mmap threshold, so every numpy temporary over 128 kB is mapped and unmapped again (page "
+        "faults, zeroed pages): +25 to 35 % of CPU on the study's tasks (the row \"the same task on a worker "
+        "with Dask's defaults\" below; set on the loop in this process, the variable slowed the same task "
+        "from 184 to 230 ms of CPU, by hand). "
+        "The rest is round trips (submit → result, the workers' count): the task and its record are a few "
+        "hundred bytes, the hashing, atomic writes, report and manifest are the same code both ways, and "
+        "the worker's imports were warm in both. humocap's LocalCluster now leaves that variable out and "
+        "the workers' profiler off, its workers import the job's modules as they start, tasks are handed "
+        "out one per free thread (largest parts first, so the workers finish together), a clip resampled "
+        "to 30 fps starts from the worker's cached capture, and a run with one task does not start a "
+        "cluster. Processes, not threads: the study's tasks hold the GIL much of the time, so two threads in "
+        "one process gain less than two processes (the row \"1 worker process of 2 threads\"). The nanny "
+        "stays: it restarts a killed worker.",
+        ""]
     publish(SECTION, intro + (earlier_runs() if args.append else []) + body, failed, args.write)
     return 0
 
