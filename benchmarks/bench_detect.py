@@ -52,6 +52,7 @@ from results import machine_info, publish  # noqa: E402
 
 from humocap.detect import COCO_FROM_BLAZEPOSE, LANDMARK_NAMES, PoseTracker, detect_pose, detect_poses  # noqa: E402
 from humocap.detect.blazepose import LANDMARK_SIZE, BlazePose  # noqa: E402
+from humocap.metrics import pa_mpjpe  # noqa: E402
 from humocap.video import VideoSource  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -180,18 +181,6 @@ def _far(points, a, b, centre):
     d = d / np.linalg.norm(d)
     seg = points[b] - points[a]
     return bool(seg @ d > 0), float(abs(seg @ d) / np.linalg.norm(seg))
-
-
-def pa_mpjpe(x, y):
-    """Mean distance after the similarity (rotation, translation, scale) that best aligns x to y."""
-    ok = np.isfinite(x).all(1) & np.isfinite(y).all(1)
-    x, y = x[ok] - x[ok].mean(0), y[ok] - y[ok].mean(0)
-    u, sv, vt = np.linalg.svd(x.T @ y)
-    d = np.eye(3)
-    d[2, 2] = np.sign(np.linalg.det(u @ vt))
-    r = u @ d @ vt
-    scale = (sv * np.diag(d)).sum() / (x ** 2).sum()
-    return float(np.mean(np.linalg.norm(scale * x @ r - y, axis=1)))
 
 
 def proposals(body, failed, step=5):

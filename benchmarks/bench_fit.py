@@ -66,6 +66,7 @@ from humocap.camera import Camera  # noqa: E402
 from humocap.fit import depth_alternatives, fit_pose, flip  # noqa: E402
 from humocap.fit.limits import anatomical_limits  # noqa: E402
 from humocap.io import bvh  # noqa: E402
+from humocap.metrics import pa_mpjpe  # noqa: E402
 from humocap.retarget import retarget  # noqa: E402
 from humocap.rotations import euler_from_quat_per_joint  # noqa: E402
 
@@ -76,19 +77,6 @@ GAP_S = 0.6
 #: neighbour spacings for the flip ranking: 18 frames at 30 fps, and at 50 fps (the street clip)
 RANK_GAPS_S = (0.6, 0.36)
 W, H = 1920, 1080
-
-
-def pa_mpjpe(x: np.ndarray, y: np.ndarray) -> float:
-    """Mean distance after the similarity (scale, rotation, translation) that best maps x onto y."""
-    mx, my = x.mean(0), y.mean(0)
-    a, b = x - mx, y - my
-    u, s, vt = np.linalg.svd(a.T @ b)
-    d = np.sign(np.linalg.det(u @ vt))
-    s[-1] *= d
-    u[:, -1] *= d
-    r = u @ vt
-    scale = s.sum() / np.sum(a * a)
-    return float(np.mean(np.linalg.norm(scale * a @ r - b, axis=1)))
 
 
 def world_points(sk, pose):

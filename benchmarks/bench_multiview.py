@@ -60,23 +60,11 @@ from results import machine_info, publish  # noqa: E402
 import humocap  # noqa: E402
 from humocap.camera import Camera  # noqa: E402
 from humocap.fit import MultiViewDragFit, fit_pose  # noqa: E402
+from humocap.metrics import pa_mpjpe  # noqa: E402
 
 SIGMA = 2.0
 HEADING = "## Several views: one pose on 2–4 calibrated cameras (bench_multiview.py)"
 CLIP = DATA / "video" / "pose2sim_single_person"
-
-
-def pa_mpjpe(x: np.ndarray, y: np.ndarray) -> float:
-    """Mean distance after the similarity (scale, rotation, translation) that best maps x onto y."""
-    mx, my = x.mean(0), y.mean(0)
-    a, b = x - mx, y - my
-    u, s, vt = np.linalg.svd(a.T @ b)
-    d = np.sign(np.linalg.det(u @ vt))
-    s[-1] *= d
-    u[:, -1] *= d
-    r = u @ vt
-    scale = s.sum() / np.sum(a * a)
-    return float(np.mean(np.linalg.norm(scale * a @ r - b, axis=1)))
 
 
 def random_rig(rng, root: np.ndarray, points: np.ndarray, n: int) -> list[Camera]:

@@ -8,7 +8,6 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy.spatial import procrustes
 
 import humocap
 from humocap import forward_kinematics
@@ -16,6 +15,7 @@ from humocap.camera import Camera
 from humocap.fit import branch, fit_pose, flip
 from humocap.fit.landmarks import COCO_TO_HANIM, MEDIAPIPE_TO_HANIM, targets_from_coco, targets_from_mediapipe
 from humocap.io import bvh
+from humocap.metrics import pa_mpjpe
 from humocap.retarget import retarget
 from humocap.rotations import euler_from_quat_per_joint
 
@@ -25,30 +25,6 @@ SK = humocap.Skeleton.humanoid(1.75)
 def points(sk, pose):
     _, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
     return sk.point_positions(tf)
-
-
-def pa_mpjpe(x, y):
-    """Mean joint distance after the best similarity x → y (written-out SVD, Umeyama)."""
-    a, b = x - x.mean(0), y - y.mean(0)
-    u, s, vt = np.linalg.svd(a.T @ b)
-    d = np.sign(np.linalg.det(u @ vt))
-    s[-1] *= d
-    u[:, -1] *= d
-    return float(np.mean(np.linalg.norm(s.sum() / np.sum(a * a) * a @ (u @ vt) - b, axis=1)))
-
-
-def test_the_procrustes_agrees_with_scipy(rng):
-    y = rng.normal(size=(16, 3))
-    rot = humocap.rotations.matrix_from_quat(humocap.rotations.quat_from_rotvec([0.3, -1.2, 0.5]))
-    x = 0.7 * y @ rot.T + [1.0, 2.0, 3.0] + rng.normal(0, 0.01, (16, 3))
-    # scipy standardises both sets to unit Frobenius norm; its disparity is the summed
-    # squared distance there.  Our aligned x, in y's units, gives the same when scaled.
-    _, _, disparity = procrustes(y, x)
-    a, b = x - x.mean(0), y - y.mean(0)
-    u, s, vt = np.linalg.svd(a.T @ b)
-    aligned = s.sum() / np.sum(a * a) * a @ (u @ vt)
-    assert np.sum((aligned - b) ** 2) / np.sum(b * b) == pytest.approx(disparity, rel=1e-9)
-    assert pa_mpjpe(x, y) < 0.03 and pa_mpjpe(y, y) < 1e-12
 
 
 @pytest.fixture(scope="module")

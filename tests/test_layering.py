@@ -27,7 +27,8 @@ PACKAGE = Path(__file__).resolve().parents[1] / "humocap"
 
 MATH = ("humocap.rotations", "humocap.interpolation", "humocap.skeleton", "humocap.motion",
         "humocap.camera", "humocap.placement", "humocap.fit", "humocap.io", "humocap._quat",
-        "humocap._validation", "humocap.errors", "humocap.body_terms", "humocap.sizing", "humocap.targets")
+        "humocap._validation", "humocap.errors", "humocap.body_terms", "humocap.sizing", "humocap.targets",
+        "humocap.metrics")
 MEDIA_AND_UI = ("humocap.video", "humocap.overlay", "humocap.flow", "humocap.render",
                 "humocap.view3d", "humocap.widgets", "humocap._worker", "humocap.plots")
 

@@ -48,6 +48,7 @@ from humocap.body_terms import SIDE_COLORS, side_of
 from humocap.detect import LANDMARK_NAMES
 from humocap.fit.landmarks import MEDIAPIPE_TO_HANIM
 from humocap.io import trc
+from humocap.metrics import pa_mpjpe
 from humocap.rig import Rig
 from humocap.triangulation import triangulate_landmarks
 
@@ -190,16 +191,6 @@ def key_targets(frame):
     return targets, weights
 
 
-def pa_mpjpe(x, y):
-    """Mean distance (mm) after the similarity that best maps x onto y."""
-    a, b = x - x.mean(0), y - y.mean(0)
-    u, s, vt = np.linalg.svd(a.T @ b)
-    d = np.sign(np.linalg.det(u @ vt))
-    s[-1] *= d
-    u[:, -1] *= d
-    return float(np.mean(np.linalg.norm(s.sum() / np.sum(a * a) * a @ (u @ vt) - b, axis=1))) * 1000
-
-
 SUBSETS = {"cam01 alone": ["cam01"], "cam01 + cam03": ["cam01", "cam03"], "all four": NAMES}
 table = []
 for frame in (FRAME, 20, 80):
@@ -218,7 +209,7 @@ for frame in (FRAME, 20, 80):
                                  - np.array([targets[n][p] for p in pts]), axis=1)
             kept = np.array([used[n][frame, markers.names.index(p)] for p in pts])
             rms[n] = (float(np.sqrt(np.mean(err ** 2))), float(np.sqrt(np.mean(err[kept] ** 2))))
-        table.append((frame, label, pa_mpjpe(X[model_index][seen], ref[seen]), rms, fit))
+        table.append((frame, label, pa_mpjpe(X[model_index][seen], ref[seen]) * 1000, rms, fit))
 
 print("RMS px per view: over all its targets / over the points the triangulation kept there")
 print(f"{'frame':>5} {'fitted on':<14} {'PA-MPJPE':>9}  " + "  ".join(f"{n:>13}" for n in NAMES))
