@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from finite_diff import nudged  # tests/ is on sys.path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -60,16 +61,7 @@ def test_the_jacobian_matches_finite_differences(rng):
     np.testing.assert_allclose(uv, CAM.project(m.points(P, W, idx).reshape(-1, 3)).reshape(uv.shape), atol=1e-9)
     h = 1e-6
     for k in range(m.n_params):
-        tt, qq, ee = t.copy(), q.copy(), e.copy()
-        if k < 3:
-            tt[:, k] += h
-        elif k < 6:
-            w = np.zeros((B, 3))
-            w[:, k - 3] = h
-            qq = _quat.multiply(_quat.from_rotvec(w), q)
-        else:
-            ee[:, (k - 6) // 3 + 1, (k - 6) % 3] += h
-        P2, W2, _ = m.fk(tt, qq, ee)
+        P2, W2, _ = m.fk(*nudged(t, q, e, k, h))
         num = (project(CAM, m.points(P2, W2, idx))[0] - uv) / h
         np.testing.assert_allclose(jac[..., k], num, atol=2e-3 * max(1.0, np.abs(num).max()))
 

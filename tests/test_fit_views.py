@@ -9,6 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from finite_diff import nudged  # tests/ is on sys.path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -94,16 +95,7 @@ def test_the_several_cameras_jacobian_matches_finite_differences(rng):
         np.testing.assert_allclose(uv[:, sel], cam.project(m.points(P, W, idx[sel])), atol=1e-9)
     h = 1e-6
     for k in range(m.n_params):
-        tt, qq, ee = t.copy(), q.copy(), e.copy()
-        if k < 3:
-            tt[:, k] += h
-        elif k < 6:
-            w = np.zeros((B, 3))
-            w[:, k - 3] = h
-            qq = _quat.multiply(_quat.from_rotvec(w), q)
-        else:
-            ee[:, (k - 6) // 3 + 1, (k - 6) % 3] += h
-        num = (pixels(tt, qq, ee) - uv) / h
+        num = (pixels(*nudged(t, q, e, k, h)) - uv) / h
         np.testing.assert_allclose(jac[..., k], num, atol=2e-3 * max(1.0, np.abs(num).max()))
 
 
