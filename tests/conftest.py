@@ -214,3 +214,25 @@ def editor(clip, tmp_path):
     ed.wait()
     yield ed
     ed.close()
+
+
+@pytest.fixture(scope="module")
+def street_video(shared_data):
+    """The shared street clip (1280×720, 205 frames) open as a VideoSource."""
+    from humocap.video import VideoSource
+
+    with VideoSource(shared_data / "video" / "openpose_examples_media_video.avi") as video:
+        yield video
+
+
+@pytest.fixture
+def street_editor(street_video, tmp_path):
+    """A ``PoseEditor`` on the street clip (a 320 px view, the video alone: the tests look at
+    keys, not renders) with a key file of its own, closed after."""
+    from humocap.widgets import PoseEditor
+
+    editor = PoseEditor(street_video, tmp_path / "street.humocap.json", max_width=320)
+    editor.view_picker.value = "video"
+    editor.wait()
+    yield editor
+    editor.close()

@@ -15,26 +15,19 @@ import pytest
 
 from humocap.detect import LANDMARK_NAMES, detect_pose, detections_path, load_detections
 from humocap.skeleton import forward_kinematics
-from humocap.video import VideoSource
-from humocap.widgets import PoseEditor
 
 FRAME = 90
 LW = LANDMARK_NAMES.index("LEFT_WRIST")
 
 
-@pytest.fixture(scope="module")
-def street(shared_data):
-    with VideoSource(shared_data / "video" / "openpose_examples_media_video.avi") as video:
-        yield video
+@pytest.fixture
+def street(street_video):
+    return street_video
 
 
 @pytest.fixture
-def ed(street, tmp_path):
-    editor = PoseEditor(street, tmp_path / "street.humocap.json", max_width=320)
-    editor.view_picker.value = "video"
-    editor.wait()
-    yield editor
-    editor.close()
+def ed(street_editor):
+    return street_editor
 
 
 def projected(ed, pose) -> dict[str, np.ndarray]:

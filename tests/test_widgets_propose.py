@@ -9,23 +9,16 @@ import pytest
 
 from humocap.detect import INSTALL_COMMAND, ModelError, detections_path
 from humocap.skeleton import forward_kinematics
-from humocap.video import VideoSource
-from humocap.widgets import PoseEditor
-
-
-@pytest.fixture(scope="module")
-def street(shared_data):
-    with VideoSource(shared_data / "video" / "openpose_examples_media_video.avi") as video:
-        yield video
 
 
 @pytest.fixture
-def ed(street, tmp_path):
-    editor = PoseEditor(street, tmp_path / "street.humocap.json", max_width=320)
-    editor.view_picker.value = "video"                # the tests look at keys, not at renders
-    editor.wait()
-    yield editor
-    editor.close()
+def street(street_video):
+    return street_video
+
+
+@pytest.fixture
+def ed(street_editor):
+    return street_editor
 
 
 def projected(ed, pose) -> dict[str, np.ndarray]:
