@@ -21,11 +21,6 @@ LW = LANDMARK_NAMES.index("LEFT_WRIST")
 
 
 @pytest.fixture
-def street(street_video):
-    return street_video
-
-
-@pytest.fixture
 def ed(street_editor):
     return street_editor
 
@@ -36,7 +31,7 @@ def projected(ed, pose) -> dict[str, np.ndarray]:
     return dict(zip(sk.point_names, ed.camera.project(sk.point_positions(tf))))
 
 
-def test_propose_on_a_video_frame_takes_the_tracked_detection_the_check_uses(ed, street):
+def test_propose_on_a_video_frame_takes_the_tracked_detection_the_check_uses(ed, street_video):
     s = ed.session
     s.go_to(0)
     s.set_key()
@@ -47,13 +42,13 @@ def test_propose_on_a_video_frame_takes_the_tracked_detection_the_check_uses(ed,
     ed.propose(wait=True)                              # nothing stored: the tracker runs first
     assert ed.detect_error is None, ed.notice
     assert "tracked now" in ed.notice
-    stored = load_detections(detections_path(ed.keys_path), fingerprint=street.fingerprint)
+    stored = load_detections(detections_path(ed.keys_path), fingerprint=street_video.fingerprint)
     assert stored.covers(range(0, 101))                # the span the check needs
     row = stored.index(FRAME)
     targets = s.keys.targets(FRAME)
     assert targets["l_wrist"].uv == tuple(stored.landmarks[row, LW])
     # a fresh single-image detection of the frame puts the wrist elsewhere (the 37–45 px)
-    fresh = detect_pose(street[FRAME])
+    fresh = detect_pose(street_video[FRAME])
     assert np.hypot(*(fresh.landmarks[LW] - stored.landmarks[row, LW])) > 20.0
     # the check measures the new key against the very targets it was fitted to
     ed.check_in_betweens(wait=True)

@@ -12,11 +12,6 @@ from humocap.skeleton import forward_kinematics
 
 
 @pytest.fixture
-def street(street_video):
-    return street_video
-
-
-@pytest.fixture
 def ed(street_editor):
     return street_editor
 
