@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from projection import projected  # tests/ is on sys.path
 
 from humocap.detect import LANDMARK_NAMES, detect_pose, detections_path, load_detections
-from humocap.skeleton import forward_kinematics
 
 FRAME = 90
 LW = LANDMARK_NAMES.index("LEFT_WRIST")
@@ -23,12 +23,6 @@ LW = LANDMARK_NAMES.index("LEFT_WRIST")
 @pytest.fixture
 def ed(street_editor):
     return street_editor
-
-
-def projected(ed, pose) -> dict[str, np.ndarray]:
-    sk = ed.skeleton
-    _, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
-    return dict(zip(sk.point_names, ed.camera.project(sk.point_positions(tf))))
 
 
 def test_propose_on_a_video_frame_takes_the_tracked_detection_the_check_uses(ed, street_video):

@@ -6,21 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from projection import projected  # tests/ is on sys.path
 
 from humocap.detect import INSTALL_COMMAND, ModelError, detections_path
-from humocap.skeleton import forward_kinematics
 
 
 @pytest.fixture
 def ed(street_editor):
     return street_editor
-
-
-def projected(ed, pose) -> dict[str, np.ndarray]:
-    """Where ``pose``'s points project in the editor's full-size camera (not the code under test)."""
-    sk = ed.skeleton
-    _, tf = forward_kinematics(sk, pose.root_position, pose.rotations)
-    return dict(zip(sk.point_names, ed.camera.project(sk.point_positions(tf))))
 
 
 def test_propose_keys_the_frame_on_the_person_with_editable_targets_and_confidence(ed):
