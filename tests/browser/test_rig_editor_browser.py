@@ -18,7 +18,6 @@ shown 270 px wide. The test, as a person would:
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -29,7 +28,7 @@ from humocap.camera import Camera
 from humocap.skeleton import forward_kinematics
 
 from .harness import open_notebook as open_nb
-from .harness import output_area, reload_and_reopen, run_all_cells
+from .harness import output_area, reload_and_reopen, run_all_cells, wait_for_json
 
 pytestmark = pytest.mark.browser
 
@@ -162,13 +161,12 @@ def test_a_drag_in_one_view_moves_the_model_in_both(rig_lab, page, browser_metri
     # cam01's wrist target still holds (both views' targets constrain the one pose)
     wait_handle_near(page, 0, "l_wrist", drop1, DROP_PX)
 
-    if os.environ.get("HUMOCAP_SHOT"):
-        page.screenshot(path=os.environ["HUMOCAP_SHOT"])
-
     # -- 4. the key file: version 3, each target in its view, the pose projecting onto them
     from humocap.io.keyframes import load
 
-    doc = json.loads(keys_path.read_text())
+    # the autosave writes once the edits pause: wait for the second view's target to be there
+    doc = wait_for_json(keys_path, WAIT_S, what="the cam02 target in the key file",
+                        want=lambda d: any("r_knee" in k.get("views", {}).get("cam02", {}) for k in d["keys"]))
     assert doc["version"] == 3
     keys = load(keys_path)
     (frame,) = keys.frames
