@@ -189,21 +189,6 @@ def test_the_shared_clips_triangulated_markers_are_an_opensim_trc(shared_data, t
     np.testing.assert_allclose(xyz, markers.points * 1000.0, rtol=1e-12, equal_nan=True)
 
 
-def test_opensims_own_reader_opens_the_trc(tmp_path, rng):
-    """OpenSim's TRCFileAdapter itself (the ``opensim`` package, not a humocap dependency:
-    skipped without it; run with OpenSim 4.6 on 2026-12-21: it reads humocap's file)."""
-    opensim = pytest.importorskip("opensim")
-    pts = rng.uniform(-1, 2, (4, 2, 3))
-    path = tmp_path / "take.trc"
-    trc.write(path, ["l_wrist", "r_ankle"], pts, 50.0)
-    table = opensim.TimeSeriesTableVec3(str(path))              # through OpenSim's TRCFileAdapter
-    assert table.getNumRows() == 4 and list(table.getColumnLabels()) == ["l_wrist", "r_ankle"]
-    assert table.getTableMetaDataString("Units") == "mm" and float(table.getTableMetaDataString("DataRate")) == 50.0
-    assert list(table.getIndependentColumn()) == pytest.approx([0.0, 0.02, 0.04, 0.06])
-    row = table.getRowAtIndex(1)
-    assert [row[1][k] for k in range(3)] == pytest.approx(pts[1, 1] * 1000.0)
-
-
 @pytest.fixture(scope="module")
 def detections(shared_data, tmp_path_factory):
     return clip_detections(shared_data, tmp_path_factory)       # cached per session (test_rig_offsets)

@@ -20,12 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from humocap.detect import LANDMARK_NAMES  # the detect extra: CI installs it, never skipped
 from humocap.fit.landmarks import MEDIAPIPE_TO_HANIM
 from humocap.rig import Rig
 from humocap.triangulation import triangulate_landmarks
-
-pytest.importorskip("ai_edge_litert")
-from humocap.detect import LANDMARK_NAMES  # noqa: E402  (after the extra's check)
 
 CLIP = Path("video/pose2sim_single_person")
 NAMES = [f"cam0{i}" for i in range(1, 5)]

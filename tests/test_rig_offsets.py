@@ -141,7 +141,6 @@ def detections(shared_data, tmp_path_factory):
 def clip_detections(shared_data, tmp_path_factory) -> dict[str, np.ndarray]:
     """BlazePose in every view (100, 33, 3), once per session (as tests/test_multiview_data.py,
     the same cache file in the session's tmp folder)."""
-    pytest.importorskip("ai_edge_litert")
     cache = tmp_path_factory.getbasetemp() / "pose2sim_single_person_blazepose.npz"
     if not cache.exists():
         videos = {n: shared_data / CLIP / f"{n}.mp4" for n in NAMES}
